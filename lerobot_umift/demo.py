@@ -39,10 +39,16 @@ def _bin(name: str) -> str:
     return str(Path(sys.executable).with_name(name))
 
 
-def _run(command: list[str], log: Path) -> None:
+# lerobot-train on a CPU: one BLAS thread per process and two loader workers. On 2 cores this is
+# twice as fast as two BLAS threads contending with one worker (0.38 s against 0.75 s a step).
+CPU_TRAIN_ENV = {"OMP_NUM_THREADS": "1"}
+CPU_TRAIN_WORKERS = 2
+
+
+def _run(command: list[str], log: Path, extra_env: dict[str, str] | None = None) -> None:
     log.parent.mkdir(parents=True, exist_ok=True)
     print(f"$ {' '.join(command)}", flush=True)
-    env = {**os.environ, "WANDB_MODE": "disabled", "HF_HUB_OFFLINE": os.environ.get("HF_HUB_OFFLINE", "1")}
+    env = {**os.environ, "WANDB_MODE": "disabled", "HF_HUB_OFFLINE": os.environ.get("HF_HUB_OFFLINE", "1"), **(extra_env or {})}
     with log.open("w") as handle:
         result = subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT, env=env)
     if result.returncode != 0:
@@ -121,10 +127,12 @@ def run_demo(
             [
                 _bin("lerobot-train"), "--policy.type=acp_umift", "--policy.push_to_hub=false", "--policy.device=cpu",
                 "--dataset.repo_id=local/umift_demo", f"--dataset.root={labelled}", f"--steps={train_steps}",
-                f"--batch_size={batch_size}", "--num_workers=1", f"--save_freq={train_steps}", "--log_freq=50",
-                f"--output_dir={train_dir}", "--wandb.enable=false", f"--seed={seed}", *policy_flags(image_size, train_steps),
+                f"--batch_size={batch_size}", f"--num_workers={CPU_TRAIN_WORKERS}", f"--save_freq={train_steps}",
+                "--log_freq=50", f"--output_dir={train_dir}", "--wandb.enable=false", f"--seed={seed}",
+                *policy_flags(image_size, train_steps),
             ],
             workdir / "logs" / "train.log",
+            CPU_TRAIN_ENV,
         )
     timings["train"] = time.monotonic() - started
 

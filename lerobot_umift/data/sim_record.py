@@ -94,11 +94,15 @@ def sim_record(
     root: str,
     image_size: int = 96,
     seed: int = 0,
-    scene: str | None = None,
+    scene: str | list[str] | None = None,
     max_attempts_per_episode: int = 5,
     progress: bool = True,
 ):
-    """Record ``episodes`` successful expert demonstrations; returns (ConversionSummary, SimRecordReport)."""
+    """Record ``episodes`` successful expert demonstrations; returns (ConversionSummary, SimRecordReport).
+
+    ``scene`` is one scene name, a list of them, or ``wild`` (the 15 in-the-wild training scenes):
+    with several, the episodes are split into equal consecutive blocks, one scene per block.
+    """
     import gymnasium as gym
 
     import lerobot_umift.sim  # noqa: F401 - registers the envs
@@ -109,15 +113,28 @@ def sim_record(
     task_class(task)
     if task not in EXPERTS:
         raise UnknownNameError(f"no scripted expert for {task}; experts exist for: {', '.join(sorted(EXPERTS))}")
+    scene_of_episode = episode_scenes(scene, episodes)
     kwargs = {"scenario": scenario, "observation_height": image_size, "observation_width": image_size}
-    if scene is not None:
-        kwargs["scene"] = scene
-    env = gym.make(f"gym_umift/{task}", **kwargs)
+    envs: dict[str | None, object] = {}
+
+    def env_for(episode: int):
+        name = scene_of_episode[episode]
+        if name not in envs:
+            for old in envs.values():  # one scene at a time: blocks are consecutive
+                old.close()
+            envs.clear()
+            envs[name] = gym.make(f"gym_umift/{task}", **kwargs, **({"scene": name} if name is not None else {}))
+        return envs[name]
+
+    env = env_for(0)
     expert = EXPERTS[task](seed=seed)
     report = SimRecordReport()
     next_seed = [seed]
+    next_episode = [0]
 
     def loader():
+        env = env_for(next_episode[0])
+        next_episode[0] += 1
         for _ in range(max_attempts_per_episode):
             episode_seed = next_seed[0]
             next_seed[0] += 1
@@ -138,17 +155,38 @@ def sim_record(
         image_width=image_size,
         task=env.unwrapped.task_description,
     )
+    names = [f"{task}/{scenario or 'normal'}/{scene_of_episode[i] or 'lab'}/{i}" for i in range(episodes)]
     try:
-        summary = write_episodes([(f"{task}/{scenario or 'normal'}/{i}", loader) for i in range(episodes)], config, progress)
+        summary = write_episodes([(name, loader) for name in names], config, progress)
     finally:
-        env.close()
+        for open_env in envs.values():
+            open_env.close()
     return summary, report
+
+
+def episode_scenes(scene: str | list[str] | None, episodes: int) -> list[str | None]:
+    """The scene of each episode: ``None`` (the env default), one name, a list, or ``wild`` (all training scenes).
+
+    Several scenes share the episodes in consecutive blocks whose sizes differ by at most one.
+    """
+    from lerobot_umift.sim.scenes_wild import SCENES, TRAINING_SCENES, UnknownSceneError
+
+    if scene is None:
+        return [None] * episodes
+    names = list(TRAINING_SCENES) if scene == "wild" else [scene] if isinstance(scene, str) else list(scene)
+    unknown = [name for name in names if name not in SCENES]
+    if unknown or not names:
+        raise UnknownSceneError(
+            f"unknown scene(s) {unknown or names}: use lab, wild_00 .. wild_14, wild_test, a comma-separated list, or 'wild'"
+        )
+    return [names[i * len(names) // episodes] for i in range(episodes)]
 
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``umift sim-record``."""
     summary, report = sim_record(
-        args.task, args.scenario, args.episodes, args.repo_id, args.root, args.image_size, args.seed, args.scene
+        args.task, args.scenario, args.episodes, args.repo_id, args.root, args.image_size, args.seed,
+        args.scene.split(",") if args.scene and "," in args.scene else args.scene,
     )
     for line in summary.lines():
         print(line)
@@ -167,7 +205,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("sim-record", help="record scripted-expert demonstrations in simulation as a LeRobotDataset")
     parser.add_argument("--task", default="WhiteboardWipe-v0", help="task name (gym_umift/<task>)")
     parser.add_argument("--scenario", default=None, help="scenario (default: normal)")
-    parser.add_argument("--scene", default=None, help="surroundings (default: the lab scene)")
+    parser.add_argument(
+        "--scene",
+        default=None,
+        help="surroundings: a scene name, a comma-separated list, or 'wild' (the 15 in-the-wild training scenes; "
+        "episodes are split evenly); default the lab scene",
+    )
     parser.add_argument("--episodes", type=int, default=20, help="successful demonstrations to record")
     parser.add_argument("--repo-id", required=True, help="dataset repo id, <user>/<name>")
     parser.add_argument("--root", required=True, help="dataset folder to create (must not exist)")

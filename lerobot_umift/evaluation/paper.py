@@ -20,6 +20,12 @@ PAPER_RESULTS: dict[str, dict[str, dict[str, tuple[int, int]]]] = {
     },
 }
 
+# The in-the-wild study (SPEC 7): ACP on skewering in an unseen cluttered scene, by training data
+# (15 diverse scenes, 630 demos, vs the 200 in-lab demos).
+PAPER_WILD_RESULTS: dict[str, dict[str, tuple[int, int]]] = {
+    "SkewerZucchini-v0": {"in-the-wild": (20, 20), "lab": (4, 20)},
+}
+
 # The policy variants of acp_umift and the rows of the paper's tables.
 VARIANT_LABELS = {"acp": "ACP", "dp_force": "DP w/ F", "dp": "DP"}
 POLICY_ORDER = ("ACP", "DP w/ F", "DP")

@@ -4,6 +4,11 @@ A run is a folder holding ``eval_info.json`` (written by ``lerobot-eval``) and `
 (``{"policy": "ACP", "task": ..., "scenario": ...}``, written by :func:`write_run_info`; without it
 the folder layout ``.../<task>/<policy variant>/<scenario>/`` is used). A ``forces.npz`` beside them
 (:class:`~lerobot_umift.evaluation.rollout.ForceTrace`) adds that policy's force plot.
+
+The in-the-wild study (SPEC 7) is told apart by two optional keys of ``umift_run.json``:
+``"scene"`` (the surroundings it was evaluated in, default ``lab``) and ``"training_data"`` (what
+the policy was trained on, default ``lab``). Runs in the lab scene on lab data fill the paper's
+per-task tables; every other run goes to the in-the-wild table, one row per training data.
 """
 
 from __future__ import annotations
@@ -14,7 +19,9 @@ from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
-from lerobot_umift.evaluation.paper import PAPER_RESULTS, POLICY_ORDER, VARIANT_LABELS
+from lerobot_umift.evaluation.paper import PAPER_RESULTS, PAPER_WILD_RESULTS, POLICY_ORDER, VARIANT_LABELS
+
+LAB = "lab"
 
 
 class ReportError(ValueError):
@@ -32,6 +39,13 @@ class EvalRun:
     successes: int
     episodes: int
     video: str | None = None
+    scene: str = LAB
+    training_data: str = LAB
+
+    @property
+    def in_lab(self) -> bool:
+        """A run of the paper's main tables: lab data, lab scene."""
+        return self.scene == LAB and self.training_data == LAB
 
     @property
     def forces(self) -> Path | None:
@@ -40,11 +54,16 @@ class EvalRun:
         return path if path.exists() else None
 
 
-def write_run_info(folder: str | Path, policy_variant: str, task: str, scenario: str) -> Path:
+def write_run_info(
+    folder: str | Path, policy_variant: str, task: str, scenario: str, scene: str = LAB, training_data: str = LAB
+) -> Path:
     """Label a lerobot-eval output folder so :func:`read_run` knows what it evaluated."""
     path = Path(folder) / "umift_run.json"
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"policy": VARIANT_LABELS.get(policy_variant, policy_variant), "task": task, "scenario": scenario}))
+    label = {"policy": VARIANT_LABELS.get(policy_variant, policy_variant), "task": task, "scenario": scenario}
+    if scene != LAB or training_data != LAB:
+        label |= {"scene": scene, "training_data": training_data}
+    path.write_text(json.dumps(label))
     return path
 
 
@@ -59,14 +78,19 @@ def read_run(folder: str | Path) -> EvalRun:
     episodes = int(overall.get("n_episodes", 0))
     successes = round(float(overall.get("pc_success", 0.0)) / 100.0 * episodes)
     label_path = folder / "umift_run.json"
+    scene = training_data = LAB
     if label_path.exists():
         label = json.loads(label_path.read_text())
+        missing = [key for key in ("policy", "task", "scenario") if key not in label]
+        if missing:
+            raise ReportError(f"{label_path} lacks {missing}: write it with evaluation.report.write_run_info")
         policy, task, scenario = label["policy"], label["task"], label["scenario"]
+        scene, training_data = label.get("scene", LAB), label.get("training_data", LAB)
     else:
         task, variant, scenario = folder.parts[-3:]
         policy = VARIANT_LABELS.get(variant, variant)
     videos = overall.get("video_paths") or []
-    return EvalRun(folder, policy, task, scenario, successes, episodes, videos[0] if videos else None)
+    return EvalRun(folder, policy, task, scenario, successes, episodes, videos[0] if videos else None, scene, training_data)
 
 
 def find_runs(paths: list[str | Path]) -> list[EvalRun]:
@@ -115,6 +139,23 @@ def task_table(task: str, runs: list[EvalRun]) -> str:
             n = sum(v[1] for v in paper_rows.values())
             paper_overall = f"{100.0 * k / n:.0f} %"
         lines.append(f"| {policy} | " + " | ".join(cells) + f" | {overall} | {paper_overall} |")
+    return "\n".join(lines)
+
+
+def wild_table(runs: list[EvalRun]) -> str:
+    """The in-the-wild study: one row per (policy, training data), one column per (task, scenario, scene)."""
+    columns = sorted({(run.task, run.scenario, run.scene) for run in runs})
+    rows = sorted({(run.policy, run.training_data) for run in runs}, key=lambda r: (r[1] != LAB, r))
+    header = "| Policy | Training data | " + " | ".join(f"{t} [{s}] in {scene}" for t, s, scene in columns) + " | Paper |"
+    lines = ["### In the wild", "", header, "|" + "---|" * (len(columns) + 3)]
+    for policy, data in rows:
+        cells = []
+        for column in columns:
+            match = [r for r in runs if (r.policy, r.training_data) == (policy, data) and (r.task, r.scenario, r.scene) == column]
+            cells.append(f"{match[0].successes}/{match[0].episodes}" if match else "-")
+        paper = [PAPER_WILD_RESULTS.get(task, {}).get(data) for task, _, _ in columns]
+        paper_cell = ", ".join(f"{k}/{n}" for k, n in (p for p in paper if p)) or "-"
+        lines.append(f"| {policy} | {data} | " + " | ".join(cells) + f" | {paper_cell} |")
     return "\n".join(lines)
 
 
@@ -181,7 +222,9 @@ def force_plot(runs: list[EvalRun], path: Path) -> Path | None:
 
 def write_report(paths: list[str | Path], output: str | Path) -> tuple[Path, str]:
     """Write results.md (+ success.png, forces_<task>.png) into ``output``; returns (markdown path, markdown)."""
-    runs = find_runs(paths)
+    all_runs = find_runs(paths)
+    runs = [run for run in all_runs if run.in_lab]
+    wild = [run for run in all_runs if not run.in_lab]
     output = Path(output)
     output.mkdir(parents=True, exist_ok=True)
     sections = []
@@ -191,8 +234,13 @@ def write_report(paths: list[str | Path], output: str | Path) -> tuple[Path, str
         plot = force_plot(task_runs, output / f"forces_{task}.png")
         if plot is not None:
             sections.append(f"\n![forces]({plot.name})")
-    chart = bar_chart(runs, output / "success.png")
-    markdown = "\n\n".join(sections) + f"\n\n![success rates]({chart.name})\n"
+    if wild:
+        sections.append(wild_table(wild))
+    markdown = "\n\n".join(sections)
+    if runs:
+        chart = bar_chart(runs, output / "success.png")
+        markdown += f"\n\n![success rates]({chart.name})"
+    markdown += "\n"
     path = output / "results.md"
     path.write_text(markdown)
     return path, markdown

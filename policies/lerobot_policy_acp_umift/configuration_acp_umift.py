@@ -11,6 +11,8 @@ from lerobot.optim import AdamWConfig, DiffuserSchedulerConfig
 from lerobot_umift import features as F
 from lerobot_umift.control.stiffness import K_MAX_N_PER_M, K_MIN_N_PER_M
 
+from .ema import EmaSchedule
+
 VARIANTS = ("acp", "dp_force", "dp")
 DEPTH_UNITS = {"mm": 1e-3, "m": 1.0}
 
@@ -71,6 +73,9 @@ class AcpUmiftConfig(PreTrainedConfig):
             policy is built without a dataset (from a checkpoint it is loaded instead).
         optimizer_lr, optimizer_backbone_lr, optimizer_weight_decay, optimizer_betas,
             scheduler_warmup_steps: AdamW, ViT learning rate, cosine schedule (SPEC 6 public values).
+        use_ema, ema_power, ema_max_decay: act with (and checkpoint) an exponential moving average of
+            the weights, decay ``1 - (1 + step) ** -ema_power`` capped at ``ema_max_decay`` (SPEC 6: EMA).
+            A resumed run continues from the averaged weights.
     """
 
     variant: str = "acp"
@@ -135,9 +140,19 @@ class AcpUmiftConfig(PreTrainedConfig):
     optimizer_weight_decay: float = 1e-6
     scheduler_name: str = "cosine"
     scheduler_warmup_steps: int = 2000
+    use_ema: bool = True
+    ema_power: float = 0.75
+    ema_max_decay: float = 0.9999
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        try:
+            self.ema_schedule  # noqa: B018 - validates the EMA settings
+        except ValueError as error:
+            raise ValueError(
+                f"AcpUmiftConfig EMA settings are invalid ({error}): use --policy.ema_power > 0 and "
+                "0 <= --policy.ema_max_decay < 1, or --policy.use_ema=false"
+            ) from error
         if self.variant not in VARIANTS:
             raise ValueError(f"AcpUmiftConfig.variant must be one of {VARIANTS}, got {self.variant!r}")
         if self.depth_unit not in DEPTH_UNITS:
@@ -181,6 +196,11 @@ class AcpUmiftConfig(PreTrainedConfig):
             raise ValueError(
                 f"AcpUmiftConfig.stiff_n_per_m ({self.stiff_n_per_m}) must lie in [k_min_n_per_m, k_max_n_per_m]"
             )
+
+    @property
+    def ema_schedule(self) -> EmaSchedule:
+        """Warm-up schedule of the weight average (raises on invalid settings)."""
+        return EmaSchedule(power=self.ema_power, max_decay=self.ema_max_decay)
 
     @property
     def uses_wrench(self) -> bool:

@@ -9,6 +9,7 @@ relative quantities.
 
 from __future__ import annotations
 
+import copy
 import logging
 from collections import deque
 from dataclasses import dataclass
@@ -28,6 +29,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 from lerobot_umift import features as UF
 
 from .configuration_acp_umift import DEPTH_UNITS, AcpUmiftConfig
+from .ema import update_average
 from .pose_ops import dataset_action_to_model, model_action_to_absolute, pose9_to_matrix, relative_pose9
 
 logger = logging.getLogger(__name__)
@@ -410,13 +412,65 @@ class AcpUmiftPolicy(PreTrainedPolicy):
             if columns is not None:
                 low, high = relative_action_bounds(config, columns["action"], columns["state"], columns["episode"], columns["frame"])
                 self.model.action_normalizer.set_bounds(low, high)
+        # The weight average the policy acts with (and checkpoints store); never optimised.
+        self.ema_model: AcpUmiftModel | None = None
+        if config.use_ema:
+            self.ema_model = copy.deepcopy(self.model).requires_grad_(False)
+        self.ema_updates = 0
         self._queues: dict[str, deque] = {}
         self.reset()
 
+    def set_action_bounds(self, low: np.ndarray, high: np.ndarray) -> None:
+        """Min-max bounds of the model-space action (see ``ActionNormalizer.set_bounds``), for both weight sets."""
+        for model in (self.model, self.ema_model):
+            if model is not None:
+                model.action_normalizer.set_bounds(low, high)
+
+    @property
+    def acting_model(self) -> AcpUmiftModel:
+        """The model inference runs: the weight average when EMA is on, else the trained weights."""
+        return self.ema_model if self.ema_model is not None else self.model
+
+    def update(self) -> None:
+        """After each optimiser step (``lerobot-train`` calls it): move the weight average towards the weights."""
+        if self.ema_model is None:
+            return
+        self.ema_updates += 1
+        update_average(self.ema_model, self.model, self.config.ema_schedule.decay(self.ema_updates))
+
+    def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:
+        """Checkpoints hold one set of weights, ``model.*``: the weight average when EMA is on."""
+        from safetensors.torch import save_file
+
+        from huggingface_hub.constants import SAFETENSORS_SINGLE_FILE
+
+        self.config._save_pretrained(save_directory)
+        state = state_dict if state_dict is not None else self.state_dict()
+        weights = {k: v for k, v in state.items() if k.startswith("model.")}
+        if self.ema_model is not None:
+            average = {k: v for k, v in state.items() if k.startswith("ema_model.")}
+            weights = {k: average.get("ema_" + k, v) for k, v in weights.items()}
+        save_file({k: v.detach().contiguous().cpu() for k, v in weights.items()}, str(Path(save_directory) / SAFETENSORS_SINGLE_FILE))
+
+    @classmethod
+    def _load_as_safetensor(cls, model: AcpUmiftPolicy, model_file: str, map_location: str, strict: bool) -> AcpUmiftPolicy:
+        """Load ``model.*``; the weight average (when on) starts from the same weights."""
+        from safetensors.torch import load_file
+
+        state = load_file(model_file, device="cpu")
+        weights = {k.removeprefix("model."): v for k, v in state.items() if k.startswith("model.")}
+        unknown = sorted(k for k in state if not k.startswith("model."))
+        if unknown:
+            logger.warning("acp_umift checkpoint %s: ignoring unexpected tensors %s", model_file, unknown[:5])
+        model.model.load_state_dict(weights, strict=True)
+        if model.ema_model is not None:
+            model.ema_model.load_state_dict(model.model.state_dict())
+        return model
+
     def get_optim_params(self) -> list[dict]:
-        """Every parameter, in two groups: the image backbones at the backbone rate, everything else at the base rate."""
+        """Every trained parameter, in two groups: the image backbones at the backbone rate, the rest at the base rate."""
         backbone = {id(p) for p in self.model.backbone_parameters()}
-        rest = [p for p in self.parameters() if id(p) not in backbone]
+        rest = [p for p in self.model.parameters() if id(p) not in backbone]
         return [
             {"params": rest},
             {"params": self.model.backbone_parameters(), "lr": self.config.optimizer_backbone_lr},
@@ -444,7 +498,7 @@ class AcpUmiftPolicy(PreTrainedPolicy):
                 raise ValueError(
                     f"predict_action_chunk needs {self.config.n_obs_steps} observation steps, got {obs[OBS_STATE].shape[1]}"
                 )
-        return self.model.generate_actions(obs, noise=noise)
+        return self.acting_model.generate_actions(obs, noise=noise)
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
@@ -459,5 +513,5 @@ class AcpUmiftPolicy(PreTrainedPolicy):
         self._queues = populate_queues(self._queues, current)
         if not self._queues[ACTION]:
             obs = {k: torch.stack(list(q), dim=1) for k, q in self._queues.items() if k != ACTION}
-            self._queues[ACTION].extend(self.model.generate_actions(obs, noise=noise).transpose(0, 1))
+            self._queues[ACTION].extend(self.acting_model.generate_actions(obs, noise=noise).transpose(0, 1))
         return self._queues[ACTION].popleft()

@@ -36,3 +36,30 @@ def test_sim_record_writes_handheld_format_demonstrations(tmp_path, hf_home, cap
         # A demonstration presses: the fingers feel real force at some point, and the width changes (grasp).
         assert np.abs(state[:, 10:22]).max() > 5.0
         assert state[:, 9].max() - state[:, 9].min() > 0.01
+
+
+def test_episodes_are_split_over_scenes_in_even_blocks():
+    import pytest
+
+    from lerobot_umift.data.sim_record import episode_scenes
+    from lerobot_umift.sim.scenes_wild import TRAINING_SCENES, UnknownSceneError
+
+    assert episode_scenes(None, 3) == [None, None, None]
+    assert episode_scenes("wild_test", 2) == ["wild_test", "wild_test"]
+    assert episode_scenes(["lab", "wild_03"], 5) == ["lab", "lab", "lab", "wild_03", "wild_03"]
+    wild = episode_scenes("wild", 30)
+    assert [wild.count(name) for name in TRAINING_SCENES] == [2] * 15
+    assert wild == sorted(wild)  # consecutive blocks: one env at a time
+    assert "wild_test" not in episode_scenes("wild", 40)  # the held-out scene is never recorded by 'wild'
+    with pytest.raises(UnknownSceneError, match="comma-separated"):
+        episode_scenes(["lab", "garden"], 4)
+
+
+def test_sim_record_over_several_scenes(tmp_path, hf_home, capsys):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root = tmp_path / "bulb_wild"
+    args = ["sim-record", "--task", "BulbInsertion-v0", "--episodes", "2", "--scene", "wild_00,wild_01"]
+    assert umift([*args, "--repo-id", "local/bulb_wild", "--root", str(root), "--image-size", "32"]) == 0
+    assert "episodes: 2 saved" in capsys.readouterr().out
+    assert LeRobotDataset("local/bulb_wild", root=root).num_episodes == 2

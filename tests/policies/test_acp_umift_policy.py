@@ -28,15 +28,18 @@ def test_every_parameter_is_optimised_and_receives_a_gradient(variant):
     loss, info = policy.forward(make_batch())
     assert torch.isfinite(loss) and info["loss"] == pytest.approx(loss.item())
     loss.backward()
-    assert [name for name, p in policy.named_parameters() if p.grad is None] == []
+    assert [name for name, p in policy.model.named_parameters() if p.grad is None] == []
     # Outside the backbones every gradient is non-zero (timm zero-initialises the last norm of each
     # resnet block, so some backbone gradients start at exactly zero by design).
     backbone = {id(p) for p in policy.model.backbone_parameters()}
-    zero = [n for n, p in policy.named_parameters() if id(p) not in backbone and not torch.any(p.grad != 0)]
+    zero = [n for n, p in policy.model.named_parameters() if id(p) not in backbone and not torch.any(p.grad != 0)]
     assert zero == []
     groups = policy.get_optim_params()
     in_groups = [id(p) for group in groups for p in group["params"]]
-    assert sorted(in_groups) == sorted(id(p) for p in policy.parameters())  # each exactly once
+    assert sorted(in_groups) == sorted(id(p) for p in policy.model.parameters())  # each exactly once
+    # The weight average is never optimised.
+    assert not any(p.requires_grad for p in policy.ema_model.parameters())
+    assert not {id(p) for p in policy.ema_model.parameters()} & set(in_groups)
     assert len(set(in_groups)) == len(in_groups)
     assert groups[1]["lr"] == policy.config.optimizer_backbone_lr
     # The modules the public code forgot to optimise are there.
@@ -143,7 +146,7 @@ def test_save_load_round_trip_gives_identical_actions(tmp_path):
     from lerobot_policy_acp_umift import AcpUmiftPolicy, make_acp_umift_pre_post_processors
 
     policy = _policy()
-    policy.model.action_normalizer.set_bounds(np.linspace(-1, 0, 21), np.linspace(0.5, 3000, 21))
+    policy.set_action_bounds(np.linspace(-1, 0, 21), np.linspace(0.5, 3000, 21))
     policy.eval()
     stats = {F.WRENCH_WINDOW_KEY: {"mean": np.full(12, 0.5), "std": np.full(12, 2.0)}}
     pre, post = make_acp_umift_pre_post_processors(policy.config, dataset_stats=stats)
@@ -295,3 +298,66 @@ def test_every_variant_output_is_a_valid_controller_target(variant):
         assert np.all(np.linalg.eigvalsh(targets.stiffness_world) > 0)
         if variant != "acp":
             np.testing.assert_allclose(targets.world_T_virtual, targets.world_T_reference, atol=1e-6)
+
+
+def test_ema_schedule_warms_up_and_is_capped():
+    from lerobot_policy_acp_umift.ema import EmaSchedule
+
+    schedule = EmaSchedule(power=0.75, max_decay=0.999)
+    decays = [schedule.decay(step) for step in (0, 1, 100, 1000, 10**7)]
+    assert decays[0] == 0.0
+    assert decays[1] == pytest.approx(1 - 2**-0.75)
+    assert decays[2] == pytest.approx(1 - 101**-0.75)
+    assert decays[1] < decays[2] < decays[3] < decays[4] == 0.999
+    with pytest.raises(ValueError, match="decay bounds"):
+        EmaSchedule(max_decay=1.0)
+    with pytest.raises(ValueError, match="--policy.ema_power"):
+        tiny_config(ema_power=0.0)
+
+
+def test_ema_follows_the_trained_weights_and_is_what_acts_and_is_saved(tmp_path):
+    from lerobot_policy_acp_umift import AcpUmiftPolicy
+
+    policy = _policy()
+    policy.train()
+    optimizer = torch.optim.Adam([p for g in policy.get_optim_params() for p in g["params"]], lr=1e-2)
+    start = {k: v.clone() for k, v in policy.ema_model.state_dict().items()}
+    for _ in range(3):
+        loss, _ = policy.forward(make_batch(batch_size=2))
+        optimizer.zero_grad()
+        loss.backward()
+        before = {k: v.clone() for k, v in policy.ema_model.named_parameters()}
+        optimizer.step()
+        policy.update()
+        decay = policy.config.ema_schedule.decay(policy.ema_updates)
+        trained = dict(policy.model.named_parameters())
+        for name, average in policy.ema_model.named_parameters():
+            torch.testing.assert_close(average, decay * before[name] + (1 - decay) * trained[name].detach())
+    name = "unet.final_conv.1.weight"
+    moved = policy.ema_model.state_dict()[name]
+    assert not torch.equal(moved, start[name]) and not torch.equal(moved, policy.model.state_dict()[name])
+
+    # The average acts, and the checkpoint holds the average as its only weights.
+    policy.eval()
+    obs = {k: v for k, v in make_batch(seed=4).items() if k.startswith("observation.")}  # both observation steps
+    noise = torch.randn(2, HORIZON, 21, generator=torch.Generator().manual_seed(9))
+    acted = policy.predict_action_chunk(obs, noise=noise)
+    torch.testing.assert_close(acted, policy.ema_model.generate_actions(obs, noise=noise))
+    assert not torch.allclose(acted, policy.model.generate_actions(obs, noise=noise))
+    policy.save_pretrained(tmp_path)
+    from safetensors.torch import load_file
+
+    saved = load_file(tmp_path / "model.safetensors")
+    assert all(k.startswith("model.") for k in saved)
+    torch.testing.assert_close(saved["model." + name], moved)
+    loaded = AcpUmiftPolicy.from_pretrained(tmp_path)
+    torch.testing.assert_close(loaded.predict_action_chunk(obs, noise=noise), acted)
+    torch.testing.assert_close(loaded.model.state_dict()[name], moved)
+
+
+def test_without_ema_the_trained_weights_act():
+    policy = _policy(use_ema=False)
+    assert policy.ema_model is None and policy.acting_model is policy.model
+    policy.update()  # a no-op
+    assert policy.ema_updates == 0
+

@@ -1,0 +1,54 @@
+"""`umift report`: lerobot-eval output folders -> the paper's tables, the in-the-wild table, figures."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from lerobot_umift.cli import main as umift
+from lerobot_umift.evaluation.report import ReportError, write_report, write_run_info
+
+
+def _eval_output(folder, successes: int, episodes: int):
+    """What lerobot-eval writes: eval_info.json with the aggregate under "overall"."""
+    folder.mkdir(parents=True, exist_ok=True)
+    overall = {"pc_success": 100.0 * successes / episodes, "n_episodes": episodes, "video_paths": []}
+    (folder / "eval_info.json").write_text(json.dumps({"per_episode": [], "overall": overall}))
+    return folder
+
+
+def test_tables_follow_the_paper_layout_and_the_wild_study_is_separate(tmp_path, capsys):
+    runs = tmp_path / "eval"
+    task = "SkewerZucchini-v0"
+    # Folder layout <task>/<variant>/<scenario> names the run without a label file.
+    _eval_output(runs / task / "acp" / "normal", 4, 5)
+    _eval_output(runs / task / "acp" / "fork", 1, 5)
+    _eval_output(runs / task / "dp" / "normal", 0, 5)
+    for data, k in (("lab", 1), ("in-the-wild", 3)):
+        folder = _eval_output(tmp_path / "wild" / data, k, 5)
+        write_run_info(folder, "acp", task, "normal", scene="wild_test", training_data=data)
+
+    assert umift(["report", str(runs), str(tmp_path / "wild"), "--output", str(tmp_path / "report")]) == 0
+    markdown = (tmp_path / "report" / "results.md").read_text()
+    assert capsys.readouterr().out.startswith(markdown.strip()[:40])
+    main, wild = markdown.split("### In the wild")
+    # Scenarios in the task's order (normal before fork); overall = all successes / all episodes.
+    assert "| | normal | fork | Overall | Paper overall |" in main
+    assert "| ACP | 4/5 | 1/5 | 50 % | 80 % |" in main
+    assert "| DP | 0/5 | - | 0 % | 30 % |" in main
+    assert main.index("| ACP |") < main.index("| DP |")
+    assert "wild_test" not in main  # the wild runs never enter the lab table
+    # In-the-wild: lab-data row first, each with the paper's figure beside it.
+    assert "| ACP | lab | 1/5 | 4/20 |" in wild and "| ACP | in-the-wild | 3/5 | 20/20 |" in wild
+    assert wild.index("| lab |") < wild.index("| in-the-wild |")
+    assert (tmp_path / "report" / "success.png").stat().st_size > 5_000
+
+
+def test_a_folder_without_eval_outputs_or_with_a_bad_label_is_refused(tmp_path):
+    with pytest.raises(ReportError, match="lerobot-eval"):
+        write_report([tmp_path], tmp_path / "report")
+    folder = _eval_output(tmp_path / "x", 1, 5)
+    (folder / "umift_run.json").write_text(json.dumps({"policy": "ACP"}))
+    with pytest.raises(ReportError, match="write_run_info"):
+        write_report([tmp_path], tmp_path / "report")
