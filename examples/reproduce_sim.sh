@@ -63,7 +63,7 @@ train() {  # DATA_NAME VARIANT TRAIN_DIR
   local name=$1 variant=$2 dir=$3
   [ -d "$dir/checkpoints/last/pretrained_model" ] && return 0
   rm -rf "$dir"  # an interrupted run restarts (lerobot-train refuses an existing output_dir)
-  timed "train $name $variant" $BIN/lerobot-train --policy.type=acp_umift --policy.variant="$variant" \
+  timed "train $name $variant ($STEPS steps)" $BIN/lerobot-train --policy.type=acp_umift --policy.variant="$variant" \
       --policy.push_to_hub=false --policy.device=$DEVICE --dataset.repo_id="local/${name}" \
       --dataset.root="$WORK/data/$name/labelled" --steps="$STEPS" --batch_size="$BATCH" --num_workers=$WORKERS \
       --save_freq="$STEPS" --log_freq=100 --output_dir="$dir" --seed="$SEED" --wandb.enable=false \
@@ -125,7 +125,7 @@ discussion=$(awk -v m="$MARKER" '$0 == m {keep = 1} keep' "$RESULTS" 2>/dev/null
   echo "# Simulated reproduction of the UMI-FT policy comparison"
   echo
   echo "Produced by \`examples/reproduce_sim.sh\` on device $DEVICE: ${EPISODES:-the paper counts of} demonstrations per task,"
-  echo "$STEPS training steps at batch $BATCH per policy (warm-up $WARMUP), seed $SEED for recording and training,"
+  echo "batch $BATCH, warm-up a tenth of the steps (steps per policy: the train lines of the stage times below), seed $SEED for recording and training,"
   echo "eval seed 1000, $EVAL_EPISODES episodes per scenario; wall time of the run that finished it: $(( ($(date +%s) - start) / 60 )) min."
   echo "Rows: our simulation; 'Paper overall' is the real-robot figure of SPEC 7."
   echo
