@@ -10,6 +10,7 @@ are kept (as with human demonstrations); a failed seed is replaced by the next o
 from __future__ import annotations
 
 import argparse
+import functools
 import logging
 from dataclasses import dataclass, field
 
@@ -130,11 +131,9 @@ def sim_record(
     expert = EXPERTS[task](seed=seed)
     report = SimRecordReport()
     next_seed = [seed]
-    next_episode = [0]
 
-    def loader():
-        env = env_for(next_episode[0])
-        next_episode[0] += 1
+    def loader(episode: int):
+        env = env_for(episode)
         for _ in range(max_attempts_per_episode):
             episode_seed = next_seed[0]
             next_seed[0] += 1
@@ -157,7 +156,7 @@ def sim_record(
     )
     names = [f"{task}/{scenario or 'normal'}/{scene_of_episode[i] or 'lab'}/{i}" for i in range(episodes)]
     try:
-        summary = write_episodes([(name, loader) for name in names], config, progress)
+        summary = write_episodes([(name, functools.partial(loader, i)) for i, name in enumerate(names)], config, progress)
     finally:
         for open_env in envs.values():
             open_env.close()
