@@ -5,6 +5,14 @@ wrenches) become a :class:`RawSession` and go through the converter's writer
 (:func:`lerobot_umift.data.converter.write_episodes`): the same frame assembly, features and
 dataset card as ``lerobot-record --robot.type=umi_ft_handheld``. Only successful demonstrations
 are kept (as with human demonstrations); a failed seed is replaced by the next one.
+
+A demonstration does not stop at the instant the task reports success: the expert goes on for
+``tail_steps`` more steps (1 s by default), as a person finishes the stroke or keeps pushing for a
+moment after the bulb lights. Cut at the success instant, the last frames would be the ones where
+the force peaks, the centred force smoothing of the labels (SPEC 5) would see only half its window
+there, and a policy (which acts one step behind the recorded pose) would learn to stop just short
+of success: replaying the labels of such cut demonstrations from the same seeds succeeded on 0/5
+wiping and 0/5 skewering seeds, and 1/5 bulb seeds.
 """
 
 from __future__ import annotations
@@ -23,19 +31,33 @@ logger = logging.getLogger(__name__)
 # Camera, pose and width are stamped this long before the step boundary they were rendered at, so
 # a frame at the boundary takes them (latest at or before) however the float times round.
 CAMERA_LEAD_S = 5e-4
+# Steps recorded after the first success (1 s at the envs' 10 Hz).
+DEFAULT_TAIL_STEPS = 10
 
 
 @dataclass
 class SimRecordReport:
-    """Seeds tried and kept."""
+    """Seeds tried and kept; per kept episode its steps and the step that first reported success."""
 
     kept_seeds: list[int] = field(default_factory=list)
     failed_seeds: list[int] = field(default_factory=list)
     steps: list[int] = field(default_factory=list)
+    success_steps: list[int] = field(default_factory=list)
 
 
-def record_episode(env, expert, seed: int, max_steps: int | None = None) -> tuple[RawSession, dict]:
-    """Roll the expert once from ``reset(seed)`` and return its streams as a session plus the final info."""
+def record_episode(
+    env, expert, seed: int, max_steps: int | None = None, tail_steps: int = DEFAULT_TAIL_STEPS
+) -> tuple[RawSession, dict]:
+    """Roll the expert once from ``reset(seed)`` and return its streams as a session plus the final info.
+
+    After the first step that reports success the expert goes on for ``tail_steps`` steps (the env is
+    stepped past its success termination). The returned info is the last step's, with
+    ``is_success`` true when success was reached and the tail ended without a failure (safety stop,
+    diverged physics, a task failure), ``steps`` the frames recorded and ``success_step`` the step
+    that first reported success (0 if none).
+    """
+    if tail_steps < 0:
+        raise ValueError(f"tail_steps must be >= 0, got {tail_steps}")
     inner = env.unwrapped
     observation, info = env.reset(seed=seed)
     expert.reset(env)
@@ -62,12 +84,18 @@ def record_episode(env, expert, seed: int, max_steps: int | None = None) -> tupl
     collect(observation)
     limit = env.spec.max_episode_steps if getattr(env, "spec", None) and env.spec.max_episode_steps else inner.task_impl.max_episode_steps
     limit = min(limit, max_steps) if max_steps else limit
-    steps = 0
+    steps = success_step = 0
     for steps in range(1, limit + 1):
         observation, _, terminated, truncated, info = env.step(expert.act(observation))
         collect(observation)
-        if terminated or truncated:
+        if info.get("is_success") and not success_step:
+            success_step = steps
+        failed = bool(info.get("failure") or info.get("safety_event"))
+        if failed or (success_step and steps - success_step >= tail_steps):
             break
+        if (terminated or truncated) and not success_step:
+            break
+    info = {**info, "is_success": bool(success_step) and not failed, "success_step": success_step}
     times = np.asarray(rgb_times)
     all_wrench_times = np.concatenate(wrench_times) if wrench_times else np.zeros(0)
     all_wrenches = np.concatenate(wrenches) if wrenches else np.zeros((0, 12))
@@ -98,11 +126,13 @@ def sim_record(
     scene: str | list[str] | None = None,
     max_attempts_per_episode: int = 5,
     progress: bool = True,
+    tail_steps: int = DEFAULT_TAIL_STEPS,
 ):
     """Record ``episodes`` successful expert demonstrations; returns (ConversionSummary, SimRecordReport).
 
     ``scene`` is one scene name, a list of them, or ``wild`` (the 15 in-the-wild training scenes):
     with several, the episodes are split into equal consecutive blocks, one scene per block.
+    ``tail_steps``: steps recorded after the first success (see the module docstring).
     """
     import gymnasium as gym
 
@@ -137,10 +167,11 @@ def sim_record(
         for _ in range(max_attempts_per_episode):
             episode_seed = next_seed[0]
             next_seed[0] += 1
-            session, info = record_episode(env, expert, episode_seed)
+            session, info = record_episode(env, expert, episode_seed, tail_steps=tail_steps)
             if info.get("is_success"):
                 report.kept_seeds.append(episode_seed)
                 report.steps.append(info["steps"])
+                report.success_steps.append(info["success_step"])
                 return session, np.eye(4)
             report.failed_seeds.append(episode_seed)
             logger.warning("expert failed on seed %d (%s): trying the next seed", episode_seed, info.get("failure") or "no success")
@@ -186,6 +217,7 @@ def run(args: argparse.Namespace) -> int:
     summary, report = sim_record(
         args.task, args.scenario, args.episodes, args.repo_id, args.root, args.image_size, args.seed,
         args.scene.split(",") if args.scene and "," in args.scene else args.scene,
+        tail_steps=args.tail_steps,
     )
     for line in summary.lines():
         print(line)
@@ -215,5 +247,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--root", required=True, help="dataset folder to create (must not exist)")
     parser.add_argument("--image-size", type=int, default=96, help="wrist camera image size (square)")
     parser.add_argument("--seed", type=int, default=0, help="first seed")
+    parser.add_argument(
+        "--tail-steps", type=int, default=DEFAULT_TAIL_STEPS, help="steps the expert goes on after the first success (default 1 s)"
+    )
     parser.add_argument("--push-to-hub", action="store_true", help="push the dataset to the Hugging Face Hub afterwards")
     parser.set_defaults(func=run)

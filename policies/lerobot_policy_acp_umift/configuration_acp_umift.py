@@ -49,9 +49,15 @@ class AcpUmiftConfig(PreTrainedConfig):
         n_obs_steps: observation frames fed to the network (SPEC 6: 2).
         horizon: predicted action steps (public 20); a multiple of ``2 ** (len(down_dims) - 1)``.
         n_action_steps: steps executed before re-planning (public 4).
-        drop_n_last_frames: episode-end frames never sampled as training anchors (their chunks would
-            be mostly padding); None derives ``horizon - n_action_steps - n_obs_steps + 1`` as LeRobot's
-            diffusion policy does.
+        action_lead_steps: the executed actions start this many steps after the current frame. The
+            label of a frame is the pose recorded at that frame, which the robot already holds when the
+            chunk arrives; executing it would stand still for a step at every re-plan (UMI likewise
+            drops the actions not stamped in the future). 1 executes ``t+1 .. t+n_action_steps``.
+        drop_n_last_frames: episode-end frames never sampled as training anchors. Default 0, as in
+            UMI / ACP: every frame is an anchor and a chunk that runs past the end repeats the last
+            action (hold still). LeRobot's diffusion policy drops ``horizon - n_action_steps -
+            n_obs_steps + 1`` frames, which for 2-4 s demonstrations would hide the whole contact
+            phase at their end from training.
         vision_backbone: timm model name of the RGB and depth encoders (separate weights).
         pretrained_backbone: load the backbone's pretrained weights (a download); false for offline/CPU.
         image_size: side of the square image fed to the backbone after crop and resize.
@@ -82,7 +88,8 @@ class AcpUmiftConfig(PreTrainedConfig):
     n_obs_steps: int = 2
     horizon: int = 20
     n_action_steps: int = 4
-    drop_n_last_frames: int | None = None
+    action_lead_steps: int = 1
+    drop_n_last_frames: int = 0
 
     # Normalisation of the inputs done by the processor. observation.state stays in physical units
     # (the pose is made relative inside the model) and the action is normalised inside the model
@@ -160,13 +167,14 @@ class AcpUmiftConfig(PreTrainedConfig):
         for name in ("n_obs_steps", "horizon", "n_action_steps", "image_size", "d_model", "n_heads", "obs_feature_dim"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"AcpUmiftConfig.{name} must be >= 1, got {getattr(self, name)}")
-        if self.n_action_steps > self.horizon - self.n_obs_steps + 1:
+        if self.action_lead_steps < 0:
+            raise ValueError(f"AcpUmiftConfig.action_lead_steps must be >= 0, got {self.action_lead_steps}")
+        executable = self.horizon - self.n_obs_steps + 1 - self.action_lead_steps
+        if self.n_action_steps > executable:
             raise ValueError(
-                f"AcpUmiftConfig.n_action_steps ({self.n_action_steps}) must be <= horizon - n_obs_steps + 1 "
-                f"({self.horizon - self.n_obs_steps + 1})"
+                f"AcpUmiftConfig.n_action_steps ({self.n_action_steps}) must be <= horizon - n_obs_steps + 1 - "
+                f"action_lead_steps ({executable}): lower --policy.n_action_steps or raise --policy.horizon"
             )
-        if self.drop_n_last_frames is None:
-            self.drop_n_last_frames = self.horizon - self.n_action_steps - self.n_obs_steps + 1
         if self.drop_n_last_frames < 0:
             raise ValueError(f"AcpUmiftConfig.drop_n_last_frames must be >= 0, got {self.drop_n_last_frames}")
         factor = 2 ** (len(self.down_dims) - 1)

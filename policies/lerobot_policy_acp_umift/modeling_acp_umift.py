@@ -378,7 +378,7 @@ class AcpUmiftModel(nn.Module):
                 timestep = torch.full((batch_size,), t, dtype=torch.long, device=sample.device)
                 output = self.unet(sample, timestep, global_cond=global_cond).float()
                 sample = self.noise_scheduler.step(output, t, sample).prev_sample
-        start = self.config.n_obs_steps - 1
+        start = self.config.n_obs_steps - 1 + self.config.action_lead_steps
         with torch.autocast(device_type=device_type, enabled=False):
             chunk = self.action_normalizer.unnormalize(sample[:, start : start + self.config.n_action_steps].float())
             return model_action_to_absolute(

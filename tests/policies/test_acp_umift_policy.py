@@ -103,6 +103,21 @@ def test_select_action_returns_the_chunk_in_order_and_in_absolute_poses():
     assert torch.all((chunk[..., 18] >= 200) & (chunk[..., 18] <= 3000))
 
 
+def test_executed_actions_start_after_the_current_frame():
+    """The chunk's slot for the current frame (its recorded pose, already reached) is skipped by default."""
+    batch = _observation(make_batch(batch_size=2), 0)
+    history = {k: torch.stack([v, v], dim=1) for k, v in batch.items()}
+    noise = torch.randn(2, HORIZON, 21, generator=torch.Generator().manual_seed(5))
+    chunks = {}
+    for lead in (0, 1):
+        policy = _policy(action_lead_steps=lead)
+        policy.eval()
+        chunks[lead] = policy.predict_action_chunk(history, noise=noise)
+    assert _policy().config.action_lead_steps == 1
+    torch.testing.assert_close(chunks[1][:, :-1], chunks[0][:, 1:])
+    assert not torch.allclose(chunks[1], chunks[0])
+
+
 def test_actions_follow_the_robot_when_the_whole_scene_moves():
     """Poses are relative to the current TCP pose: moving every pose by one base-frame transform moves the output with it."""
     from lerobot_policy_acp_umift.pose_ops import matrix_to_pose9, pose9_to_matrix
@@ -240,7 +255,9 @@ def test_mismatched_features_fail_at_construction():
 @pytest.mark.parametrize(
     ("kwargs", "field"),
     [({"variant": "dp_mic"}, "variant"), ({"horizon": 10}, "horizon"), ({"depth_unit": "cm"}, "depth_unit"),
-     ({"n_action_steps": 30}, "n_action_steps"), ({"num_inference_steps": 0}, "num_inference_steps")],
+     ({"n_action_steps": 30}, "n_action_steps"), ({"num_inference_steps": 0}, "num_inference_steps"),
+     ({"action_lead_steps": -1}, "action_lead_steps"), ({"n_action_steps": 19}, "action_lead_steps"),
+     ({"drop_n_last_frames": -1}, "drop_n_last_frames")],
 )
 def test_bad_config_names_the_field(kwargs, field):
     from lerobot_policy_acp_umift import AcpUmiftConfig
