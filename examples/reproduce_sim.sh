@@ -26,11 +26,14 @@ if $BIN/python -c 'import torch, sys; sys.exit(0 if torch.cuda.is_available() el
   DEVICE=cuda; STEPS=${STEPS:-60000}; BATCH=${BATCH:-128}; WORKERS=8; POLICY_SIZE=()
 else
   # On a CPU: the small network, one BLAS thread per process and two loader workers (measured 2x
-  # faster on 2 cores than two BLAS threads fighting one worker).
+  # faster on 2 cores than two BLAS threads fighting one worker), and the clean chunk as the denoising
+  # target: after 300 steps on skewering demos its executed actions were 6 mm / 213 N/m off the labels,
+  # epsilon prediction's 67 mm / 1300 N/m.
   DEVICE=cpu; STEPS=${STEPS:-3000}; BATCH=${BATCH:-16}; WORKERS=2; export OMP_NUM_THREADS=1
   POLICY_SIZE=(--policy.vision_backbone=test_vit --policy.pretrained_backbone=false --policy.image_size=96
                --policy.d_model=128 --policy.n_heads=4 --policy.dim_feedforward=256 --policy.obs_feature_dim=256
-               "--policy.down_dims=[32,64,128]" --policy.diffusion_step_embed_dim=64 --policy.num_inference_steps=8)
+               "--policy.down_dims=[32,64,128]" --policy.diffusion_step_embed_dim=64 --policy.num_inference_steps=8
+               --policy.prediction_type=sample)
 fi
 WARMUP=$(( STEPS / 10 > 2000 ? 2000 : (STEPS / 10 > 0 ? STEPS / 10 : 1) ))
 declare -A PAPER_DEMOS=([WhiteboardWipe-v0]=275 [SkewerZucchini-v0]=200 [BulbInsertion-v0]=200)

@@ -32,6 +32,9 @@ CPU_POLICY_FLAGS = {
     "down_dims": "[32,64,128]",
     "diffusion_step_embed_dim": 64,
     "num_inference_steps": 8,
+    # Denoising to the clean chunk instead of the noise: on 2 cores it learns in a few hundred steps
+    # what epsilon prediction (the paper's) had not after thousands (examples/reproduce_sim.sh).
+    "prediction_type": "sample",
 }
 
 

@@ -34,7 +34,8 @@ class AcpUmiftConfig(PreTrainedConfig):
     Small CPU configuration (benchmarks/bench_policy.py SMALL): ``--policy.vision_backbone=test_vit
     --policy.pretrained_backbone=false --policy.image_size=96 --policy.d_model=128 --policy.n_heads=4
     --policy.dim_feedforward=256 --policy.obs_feature_dim=256 --policy.down_dims=[32,64,128]
-    --policy.diffusion_step_embed_dim=64 --policy.num_inference_steps=8``.
+    --policy.diffusion_step_embed_dim=64 --policy.num_inference_steps=8 --policy.prediction_type=sample``
+    (the clean-chunk target learns in hundreds of CPU steps what epsilon, the paper's, needs thousands for).
     Output: ``action`` as written by ``umift label`` (21-D, ``features.ACP_ACTION_NAMES``); the ``dp``
     variant also trains on a raw 10-D pose9 + width action. Whatever the variant, ``select_action``
     returns the 21-D ABSOLUTE action (poses in the base frame) that the env and robot execute:
