@@ -51,8 +51,9 @@ def test_every_parameter_is_optimised_and_receives_a_gradient(variant):
     assert (variant != "dp") == hasattr(policy.model, "force_encoders")
 
 
-def test_loss_decreases_on_a_fixed_batch():
-    policy = _policy()
+@pytest.mark.parametrize("prediction_type", ["epsilon", "sample"])
+def test_loss_decreases_on_a_fixed_batch(prediction_type):
+    policy = _policy(prediction_type=prediction_type)
     policy.train()
     batch = make_batch(batch_size=4)
     optimizer = torch.optim.Adam([p for g in policy.get_optim_params() for p in g["params"]], lr=1e-3)
@@ -66,6 +67,29 @@ def test_loss_decreases_on_a_fixed_batch():
         losses.append(loss.item())
     assert losses[-1] < 0.7 * losses[0], losses
     assert np.mean(losses[-5:]) < np.mean(losses[:5])
+
+
+def test_sample_prediction_denoises_to_the_fitted_chunk():
+    """With the clean chunk as target, a policy fitted to one batch generates that batch's executed actions."""
+    policy = _policy(prediction_type="sample", use_ema=False)
+    batch = make_batch(batch_size=2)
+    optimizer = torch.optim.Adam([p for g in policy.get_optim_params() for p in g["params"]], lr=2e-3)
+    policy.train()
+    for step in range(100):
+        torch.manual_seed(step)
+        loss, _ = policy.forward(batch)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    policy.eval()
+    config = policy.config
+    start = config.n_obs_steps - 1 + config.action_lead_steps
+    truth = batch["action"][:, start : start + config.n_action_steps]
+    with torch.no_grad():
+        generated = policy.model.generate_actions(batch)
+    error_m = (generated[..., :3] - truth[..., :3]).norm(dim=-1).mean()
+    spread_m = (truth[..., :3] - truth[..., :3].mean(dim=(0, 1))).norm(dim=-1).mean()
+    assert error_m < 0.5 * spread_m, (float(error_m), float(spread_m))
 
 
 def test_select_action_shape_and_action_queue():
