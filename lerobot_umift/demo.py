@@ -89,7 +89,7 @@ def policy_flags(image_size: int, steps: int) -> list[str]:
 def run_demo(
     workdir: Path,
     episodes: int = 20,
-    train_steps: int = 600,
+    train_steps: int = 1000,
     batch_size: int = 16,
     eval_episodes: int = 5,
     image_size: int = 96,
@@ -201,7 +201,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("demo", help="the simulated record -> label -> train -> eval pipeline on a CPU")
     parser.add_argument("--workdir", default="outputs/demo", help="where every stage writes (stages already done are skipped)")
     parser.add_argument("--episodes", type=int, default=20, help="expert demonstrations to record")
-    parser.add_argument("--train-steps", type=int, default=600, help="lerobot-train steps")
+    parser.add_argument("--train-steps", type=int, default=1000, help="lerobot-train steps")
     parser.add_argument("--batch-size", type=int, default=16)
     parser.add_argument("--eval-episodes", type=int, default=5)
     parser.add_argument("--image-size", type=int, default=96)
