@@ -53,8 +53,8 @@ def record_episode(
     After the first step that reports success the expert goes on for ``tail_steps`` steps (the env is
     stepped past its success termination). The returned info is the last step's, with
     ``is_success`` true when success was reached and the tail ended without a failure (safety stop,
-    diverged physics, a task failure), ``steps`` the frames recorded and ``success_step`` the step
-    that first reported success (0 if none).
+    diverged physics, a task failure), ``steps`` the env steps taken (the session holds one more
+    frame, the reset observation) and ``success_step`` the step that first reported success (0 if none).
     """
     if tail_steps < 0:
         raise ValueError(f"tail_steps must be >= 0, got {tail_steps}")
