@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import tempfile
 
 import pytest
 
 # Set before any test module imports huggingface_hub / lerobot, which read these at import time.
 _SESSION_HOME = tempfile.mkdtemp(prefix="umift-tests-hf-")
+atexit.register(shutil.rmtree, _SESSION_HOME, ignore_errors=True)
 os.environ["HF_HOME"] = _SESSION_HOME
 os.environ["HF_LEROBOT_HOME"] = os.path.join(_SESSION_HOME, "lerobot")
 os.environ["HF_HUB_OFFLINE"] = "1"
