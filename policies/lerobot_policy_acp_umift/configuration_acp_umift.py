@@ -62,6 +62,14 @@ class AcpUmiftConfig(PreTrainedConfig):
         vision_backbone: timm model name of the RGB and depth encoders (separate weights).
         pretrained_backbone: load the backbone's pretrained weights (a download); false for offline/CPU.
         image_size: side of the square image fed to the backbone after crop and resize.
+        vision_pool: how an image becomes one token. ``backbone`` (SPEC 6): the backbone's own pooled
+            feature (the CLS token of a ViT). ``spatial_softmax``: the feature map of stage
+            ``vision_feature_stage`` through a spatial soft-argmax (LeRobot's ``SpatialSoftmax``, as in
+            Diffusion Policy), ``spatial_softmax_keypoints`` image points -> 2 x that many features;
+            it keeps where things are in the image, which a pooled vector of a small random-init
+            network mostly loses. Needs a backbone timm can build with ``features_only``.
+        vision_feature_stage: backbone stage (timm ``out_indices``) whose map the soft-argmax reads.
+        spatial_softmax_keypoints: keypoints of the soft-argmax.
         crop_ratio: random crop side fraction in training, centre crop at inference (SPEC 6: 0.95).
         color_jitter: brightness/contrast/saturation jitter amplitude on RGB in training (0 disables).
         depth_unit: unit of the depth images the policy receives, ``mm`` or ``m``.
@@ -106,6 +114,9 @@ class AcpUmiftConfig(PreTrainedConfig):
     vision_backbone: str = "vit_base_patch32_clip_224.openai"
     pretrained_backbone: bool = True
     image_size: int = 224
+    vision_pool: str = "backbone"
+    vision_feature_stage: int = -1
+    spatial_softmax_keypoints: int = 32
     crop_ratio: float = 0.95
     color_jitter: float = 0.2
     depth_unit: str = "mm"
@@ -185,6 +196,14 @@ class AcpUmiftConfig(PreTrainedConfig):
             )
         if self.d_model % self.n_heads:
             raise ValueError(f"AcpUmiftConfig.d_model ({self.d_model}) must be divisible by n_heads ({self.n_heads})")
+        if self.vision_pool not in ("backbone", "spatial_softmax"):
+            raise ValueError(
+                f"AcpUmiftConfig.vision_pool must be 'backbone' or 'spatial_softmax', got {self.vision_pool!r}"
+            )
+        if self.spatial_softmax_keypoints < 1:
+            raise ValueError(
+                f"AcpUmiftConfig.spatial_softmax_keypoints must be >= 1, got {self.spatial_softmax_keypoints}"
+            )
         if not 0 < self.crop_ratio <= 1:
             raise ValueError(f"AcpUmiftConfig.crop_ratio must be in (0, 1], got {self.crop_ratio}")
         if self.depth_clip_m <= 0:

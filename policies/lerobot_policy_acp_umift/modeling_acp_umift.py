@@ -149,28 +149,42 @@ def _read_dataset_columns(dataset_meta) -> dict[str, np.ndarray] | None:
 
 
 class ImageEncoder(nn.Module):
-    """A timm backbone over one image stream: crop (random in training) + resize, normalise, pooled/CLS token."""
+    """A timm backbone over one image stream: crop (random in training) + resize, normalise, then one
+    feature vector: the backbone's pooled/CLS feature, or a spatial soft-argmax over a stage's map."""
 
     def __init__(self, config: AcpUmiftConfig):
         super().__init__()
         import timm
 
         kwargs = {"img_size": config.image_size} if config.vision_backbone.startswith(("vit", "deit", "eva")) else {}
+        if config.vision_pool == "spatial_softmax":
+            kwargs.update(features_only=True, out_indices=(config.vision_feature_stage,))
+        else:
+            kwargs["num_classes"] = 0
         try:
-            self.backbone = timm.create_model(
-                config.vision_backbone, pretrained=config.pretrained_backbone, num_classes=0, **kwargs
-            )
+            self.backbone = timm.create_model(config.vision_backbone, pretrained=config.pretrained_backbone, **kwargs)
         except Exception as error:  # download or name failure: say how to run offline
             raise RuntimeError(
-                f"could not create timm backbone {config.vision_backbone!r} (pretrained={config.pretrained_backbone}): "
-                f"{error}. Offline, pass --policy.pretrained_backbone=false; see timm.list_models() for names."
+                f"could not create timm backbone {config.vision_backbone!r} (pretrained={config.pretrained_backbone}, "
+                f"vision_pool={config.vision_pool!r}): {error}. Offline, pass --policy.pretrained_backbone=false; "
+                "see timm.list_models() for names; --policy.vision_pool=spatial_softmax needs a backbone with "
+                "features_only support (e.g. test_convnext, resnet18)."
             ) from error
         data_config = timm.data.resolve_data_config({}, model=self.backbone)
         self.register_buffer("mean", torch.tensor(data_config["mean"]).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(data_config["std"]).view(1, 3, 1, 1), persistent=False)
         self.image_size = config.image_size
         self.crop_ratio = config.crop_ratio
-        self.feature_dim = self.backbone.num_features
+        self.keypoints: nn.Module | None = None
+        if config.vision_pool == "spatial_softmax":
+            from lerobot.policies.diffusion.modeling_diffusion import SpatialSoftmax
+
+            with torch.no_grad():
+                feature_map = self.backbone(torch.zeros(1, 3, config.image_size, config.image_size))[-1]
+            self.keypoints = SpatialSoftmax(tuple(feature_map.shape[1:]), num_kp=config.spatial_softmax_keypoints)
+            self.feature_dim = 2 * config.spatial_softmax_keypoints
+        else:
+            self.feature_dim = self.backbone.num_features
 
     def crop_resize(self, images: Tensor) -> Tensor:
         """(N, C, H, W) -> (N, C, S, S): random crop in training, centre crop otherwise, then resize."""
@@ -192,7 +206,10 @@ class ImageEncoder(nn.Module):
 
     def forward(self, images: Tensor) -> Tensor:
         """(N, 3, H, W) in [0, 1] -> (N, feature_dim)."""
-        return self.backbone((self.crop_resize(images) - self.mean) / self.std)
+        features = self.backbone((self.crop_resize(images) - self.mean) / self.std)
+        if self.keypoints is None:
+            return features
+        return self.keypoints(features[-1]).flatten(1)
 
 
 def color_jitter(images: Tensor, amplitude: float) -> Tensor:

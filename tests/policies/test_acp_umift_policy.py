@@ -281,7 +281,8 @@ def test_mismatched_features_fail_at_construction():
     [({"variant": "dp_mic"}, "variant"), ({"horizon": 10}, "horizon"), ({"depth_unit": "cm"}, "depth_unit"),
      ({"n_action_steps": 30}, "n_action_steps"), ({"num_inference_steps": 0}, "num_inference_steps"),
      ({"action_lead_steps": -1}, "action_lead_steps"), ({"n_action_steps": 19}, "action_lead_steps"),
-     ({"drop_n_last_frames": -1}, "drop_n_last_frames")],
+     ({"drop_n_last_frames": -1}, "drop_n_last_frames"), ({"vision_pool": "max"}, "vision_pool"),
+     ({"spatial_softmax_keypoints": 0}, "spatial_softmax_keypoints")],
 )
 def test_bad_config_names_the_field(kwargs, field):
     from lerobot_policy_acp_umift import AcpUmiftConfig
@@ -402,3 +403,66 @@ def test_without_ema_the_trained_weights_act():
     policy.update()  # a no-op
     assert policy.ema_updates == 0
 
+
+
+def _blob_images(n: int, size: int, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """Grey images with one Gaussian blob each, and the blob centres (x, y) as fractions of the side."""
+    centre = torch.rand(n, 2, generator=generator) * 0.7 + 0.15
+    yy, xx = torch.meshgrid(torch.linspace(0, 1, size), torch.linspace(0, 1, size), indexing="ij")
+    d2 = (xx[None] - centre[:, 0, None, None]) ** 2 + (yy[None] - centre[:, 1, None, None]) ** 2
+    return torch.exp(-d2 / (2 * 0.05**2))[:, None].expand(-1, 3, -1, -1).contiguous(), centre
+
+
+def test_spatial_softmax_encoder_learns_where_an_object_is():
+    """A small random-init conv stage read by the soft-argmax locates a blob to a few % of the image
+    in 150 steps; the pooled vector of the same network stays at chance (about 0.17) that long."""
+    from lerobot_policy_acp_umift.modeling_acp_umift import ImageEncoder
+
+    torch.manual_seed(0)
+    config = tiny_config(vision_backbone="test_convnext", vision_pool="spatial_softmax", vision_feature_stage=1, crop_ratio=1.0)
+    encoder = ImageEncoder(config)
+    assert encoder.feature_dim == 2 * config.spatial_softmax_keypoints
+    head = torch.nn.Linear(encoder.feature_dim, 2)
+    optimizer = torch.optim.Adam(list(encoder.parameters()) + list(head.parameters()), lr=3e-3)
+    generator = torch.Generator().manual_seed(0)
+    for _ in range(150):
+        images, centre = _blob_images(32, config.image_size, generator)
+        loss = ((head(encoder(images)) - centre) ** 2).mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    encoder.eval()
+    images, centre = _blob_images(64, config.image_size, torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        keypoints = encoder.keypoints(encoder.backbone((images - encoder.mean) / encoder.std)[-1])
+        error = (head(encoder(images)) - centre).abs().mean().item()
+    assert keypoints.abs().max() <= 1.0  # soft-argmax coordinates live on the [-1, 1] image grid
+    assert error < 0.05, error
+
+
+def test_spatial_softmax_policy_trains_every_module_and_round_trips(tmp_path):
+    from lerobot_policy_acp_umift import AcpUmiftPolicy
+
+    policy = _policy(vision_backbone="test_convnext", vision_pool="spatial_softmax", vision_feature_stage=1)
+    policy.train()
+    loss, _ = policy.forward(make_batch())
+    loss.backward()
+    for encoder in (policy.model.rgb_encoder, policy.model.depth_encoder):
+        assert encoder.keypoints.nets.weight.grad.abs().sum() > 0
+    assert [name for name, p in policy.model.named_parameters() if p.grad is None] == []
+    policy.eval()
+    observation = _observation(make_batch(seed=3))
+    noise = torch.randn(2, HORIZON, 21, generator=torch.Generator().manual_seed(9))
+    before = policy.select_action(dict(observation), noise=noise)
+    policy.save_pretrained(tmp_path)
+    loaded = AcpUmiftPolicy.from_pretrained(tmp_path)
+    assert loaded.config.vision_pool == "spatial_softmax"
+    loaded.eval()
+    torch.testing.assert_close(loaded.select_action(dict(observation), noise=noise), before, rtol=0, atol=0)
+
+
+def test_a_backbone_without_feature_maps_names_the_flag():
+    from lerobot_policy_acp_umift import AcpUmiftPolicy
+
+    with pytest.raises(RuntimeError, match="vision_pool"):
+        AcpUmiftPolicy(tiny_config(vision_backbone="no_such_backbone", vision_pool="spatial_softmax"))
