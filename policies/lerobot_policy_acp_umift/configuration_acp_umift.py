@@ -17,6 +17,10 @@ VARIANTS = ("acp", "dp_force", "dp")
 DEPTH_UNITS = {"mm": 1e-3, "m": 1.0}
 
 
+# Backbone learning rate of the public code, for fine-tuning the pretrained CLIP ViT.
+PRETRAINED_BACKBONE_LR = 3e-5
+
+
 @PreTrainedConfig.register_subclass("acp_umift")
 @dataclass
 class AcpUmiftConfig(PreTrainedConfig):
@@ -86,8 +90,11 @@ class AcpUmiftConfig(PreTrainedConfig):
         k_min_n_per_m, k_max_n_per_m: range stiffness outputs are clipped to.
         fallback_position_range_m: +- range of relative positions used for normalisation when the
             policy is built without a dataset (from a checkpoint it is loaded instead).
-        optimizer_lr, optimizer_backbone_lr, optimizer_weight_decay, optimizer_betas,
-            scheduler_warmup_steps: AdamW, ViT learning rate, cosine schedule (SPEC 6 public values).
+        optimizer_lr, optimizer_weight_decay, optimizer_betas, scheduler_warmup_steps: AdamW and
+            its cosine schedule (SPEC 6 public values).
+        optimizer_backbone_lr: learning rate of the two image backbones. Unset, it is the public
+            3e-5 for a pretrained backbone (fine-tuning CLIP) and ``optimizer_lr`` for a random-init
+            one, which at 3e-5 would barely move in a CPU-length run.
         use_ema, ema_power, ema_max_decay: act with (and checkpoint) an exponential moving average of
             the weights, decay ``1 - (1 + step) ** -ema_power`` capped at ``ema_max_decay`` (SPEC 6: EMA).
             A resumed run continues from the averaged weights.
@@ -153,7 +160,7 @@ class AcpUmiftConfig(PreTrainedConfig):
     fallback_position_range_m: float = 0.3
 
     optimizer_lr: float = 3e-4
-    optimizer_backbone_lr: float = 3e-5
+    optimizer_backbone_lr: float | None = None
     optimizer_betas: tuple[float, float] = (0.95, 0.999)
     optimizer_eps: float = 1e-8
     optimizer_weight_decay: float = 1e-6
@@ -165,6 +172,13 @@ class AcpUmiftConfig(PreTrainedConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if self.optimizer_backbone_lr is None:
+            self.optimizer_backbone_lr = PRETRAINED_BACKBONE_LR if self.pretrained_backbone else self.optimizer_lr
+        if self.optimizer_backbone_lr <= 0 or self.optimizer_lr <= 0:
+            raise ValueError(
+                f"AcpUmiftConfig.optimizer_lr ({self.optimizer_lr}) and optimizer_backbone_lr "
+                f"({self.optimizer_backbone_lr}) must be positive"
+            )
         try:
             self.ema_schedule  # noqa: B018 - validates the EMA settings
         except ValueError as error:

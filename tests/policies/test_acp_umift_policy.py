@@ -282,13 +282,24 @@ def test_mismatched_features_fail_at_construction():
      ({"n_action_steps": 30}, "n_action_steps"), ({"num_inference_steps": 0}, "num_inference_steps"),
      ({"action_lead_steps": -1}, "action_lead_steps"), ({"n_action_steps": 19}, "action_lead_steps"),
      ({"drop_n_last_frames": -1}, "drop_n_last_frames"), ({"vision_pool": "max"}, "vision_pool"),
-     ({"spatial_softmax_keypoints": 0}, "spatial_softmax_keypoints")],
+     ({"spatial_softmax_keypoints": 0}, "spatial_softmax_keypoints"), ({"optimizer_backbone_lr": 0.0}, "optimizer_backbone_lr")],
 )
 def test_bad_config_names_the_field(kwargs, field):
     from lerobot_policy_acp_umift import AcpUmiftConfig
 
     with pytest.raises(ValueError, match=field):
         AcpUmiftConfig(**kwargs)
+
+
+def test_a_random_init_backbone_learns_at_the_main_rate_unless_told():
+    """3e-5 is for fine-tuning pretrained CLIP; a random-init backbone at that rate barely trains."""
+    from lerobot_policy_acp_umift import AcpUmiftConfig
+
+    assert AcpUmiftConfig().optimizer_backbone_lr == 3e-5
+    assert AcpUmiftConfig(pretrained_backbone=False, optimizer_lr=1e-3).optimizer_backbone_lr == 1e-3
+    assert AcpUmiftConfig(pretrained_backbone=False, optimizer_backbone_lr=2e-5).optimizer_backbone_lr == 2e-5
+    policy = _policy()  # the tiny config: random init
+    assert policy.get_optim_params()[1]["lr"] == policy.config.optimizer_lr
 
 
 def test_discovered_by_lerobot_factory():
