@@ -25,15 +25,12 @@ RESULTS=${RESULTS:-docs/results.md}
 if $BIN/python -c 'import torch, sys; sys.exit(0 if torch.cuda.is_available() else 1)'; then
   DEVICE=cuda; STEPS=${STEPS:-60000}; BATCH=${BATCH:-128}; WORKERS=8; POLICY_SIZE=()
 else
-  # On a CPU: the small network, one BLAS thread per process and two loader workers (measured 2x
-  # faster on 2 cores than two BLAS threads fighting one worker), and the clean chunk as the denoising
-  # target: after 300 steps on skewering demos its executed actions were 6 mm / 213 N/m off the labels,
-  # epsilon prediction's 67 mm / 1300 N/m.
+  # On a CPU: the demo's small network (`umift demo --print-policy-flags`; lerobot_umift/demo.py says
+  # why each flag), one BLAS thread per process and two loader workers (measured 2x faster on 2 cores
+  # than two BLAS threads fighting one worker).
   DEVICE=cpu; STEPS=${STEPS:-3000}; BATCH=${BATCH:-16}; WORKERS=2; export OMP_NUM_THREADS=1
-  POLICY_SIZE=(--policy.vision_backbone=test_vit --policy.pretrained_backbone=false --policy.image_size=96
-               --policy.d_model=128 --policy.n_heads=4 --policy.dim_feedforward=256 --policy.obs_feature_dim=256
-               "--policy.down_dims=[32,64,128]" --policy.diffusion_step_embed_dim=64 --policy.num_inference_steps=8
-               --policy.prediction_type=sample)
+  mapfile -t POLICY_SIZE < <($BIN/umift demo --print-policy-flags)
+  [ ${#POLICY_SIZE[@]} -gt 0 ] || { echo "umift demo --print-policy-flags printed nothing: is the venv installed (make venv)?" >&2; exit 1; }
 fi
 WARMUP=$(( STEPS / 10 > 2000 ? 2000 : (STEPS / 10 > 0 ? STEPS / 10 : 1) ))
 declare -A PAPER_DEMOS=([WhiteboardWipe-v0]=275 [SkewerZucchini-v0]=200 [BulbInsertion-v0]=200)

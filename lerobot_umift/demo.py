@@ -80,9 +80,11 @@ def _output_to(log: Path):
             os.close(saved[1])
 
 
-def policy_flags(image_size: int, steps: int) -> list[str]:
-    """``--policy.*`` flags of the demo policy."""
-    flags = {**CPU_POLICY_FLAGS, "image_size": image_size, "scheduler_warmup_steps": max(1, steps // 10)}
+def policy_flags(image_size: int, steps: int | None = None) -> list[str]:
+    """``--policy.*`` flags of the CPU policy; with ``steps``, a warm-up of a tenth of them."""
+    flags = {**CPU_POLICY_FLAGS, "image_size": image_size}
+    if steps is not None:
+        flags["scheduler_warmup_steps"] = max(1, steps // 10)
     return [f"--policy.{key}={value}" for key, value in flags.items()]
 
 
@@ -180,6 +182,9 @@ def run_demo(
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``umift demo``."""
+    if args.print_policy_flags:  # one flag per line, for scripts (examples/reproduce_sim.sh)
+        print("\n".join(policy_flags(args.image_size)))
+        return 0
     started = time.monotonic()
     result = run_demo(
         Path(args.workdir), args.episodes, args.train_steps, args.batch_size, args.eval_episodes, args.image_size, args.seed,
@@ -207,4 +212,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--image-size", type=int, default=96)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eval-max-steps", type=int, default=None, help="cut evaluation episodes to this many steps (default: the task's limit)")
+    parser.add_argument("--print-policy-flags", action="store_true",
+                        help="print the CPU policy's --policy.* flags (one per line) and exit, for lerobot-train by hand")
     parser.set_defaults(func=run)

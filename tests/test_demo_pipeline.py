@@ -42,3 +42,19 @@ def test_umift_deploy_runs_the_trained_policy_on_the_sim_robot(tmp_path, hf_home
     assert code in (0, 2), out
     assert "deployed 5 steps" in out or "STOPPED" in out
     assert "control rate 500.0 Hz" in out or "STOPPED" in out
+
+
+def test_printed_policy_flags_build_the_demo_policy_config(capsys):
+    """examples/reproduce_sim.sh trains with exactly these lines; each must parse into the config."""
+    import draccus
+    from lerobot_policy_acp_umift import AcpUmiftConfig
+
+    from lerobot_umift.demo import CPU_POLICY_FLAGS
+
+    assert umift(["demo", "--print-policy-flags", "--image-size", "64"]) == 0
+    lines = capsys.readouterr().out.split()
+    assert all(line.startswith("--policy.") for line in lines)
+    config = draccus.parse(AcpUmiftConfig, args=[line.replace("--policy.", "--", 1) for line in lines])
+    assert config.image_size == 64 and config.pretrained_backbone is False
+    for key, value in CPU_POLICY_FLAGS.items():
+        assert str(getattr(config, key)).replace(" ", "").replace("(", "[").replace(")", "]").lower() == str(value).lower(), key
