@@ -57,36 +57,26 @@ def _dimension_kinds(names: tuple[str, ...]) -> list[str]:
     return kinds
 
 
-class ActionNormalizer(nn.Module):
-    """Min-max to [-1, 1] for positions, stiffness, width and force; identity for rotation rows (already in [-1, 1])."""
+class MinMaxNormalizer(nn.Module):
+    """Min-max to [-1, 1] per dimension, identity on rotation rows (already in [-1, 1]).
 
-    def __init__(self, config: AcpUmiftConfig):
+    ``kinds`` names each dimension (``position``, ``rotation``, ``stiffness``, ``width``, ``force``);
+    ``fallback`` gives each kind's bounds until :meth:`set_bounds` sets the dataset's.
+    """
+
+    def __init__(self, kinds: list[str], fallback: dict[str, tuple[float, float]]):
         super().__init__()
-        self.config = config
-        kinds = _dimension_kinds(config.model_action_names)
         self.register_buffer("minmax_mask", torch.tensor([k != "rotation" for k in kinds]))
         self.register_buffer("min_range", torch.tensor([_MIN_RANGE.get(k, 1.0) for k in kinds]))
-        low, high = self._fallback_bounds(kinds)
-        self.register_buffer("low", torch.tensor(low, dtype=torch.float32))
-        self.register_buffer("high", torch.tensor(high, dtype=torch.float32))
-
-    def _fallback_bounds(self, kinds: list[str]) -> tuple[list[float], list[float]]:
-        c = self.config
-        table = {
-            "position": (-c.fallback_position_range_m, c.fallback_position_range_m),
-            "rotation": (-1.0, 1.0),
-            "stiffness": (c.k_min_n_per_m, c.k_max_n_per_m),
-            "width": (0.0, 0.11),  # WSG50 stroke (issue 3)
-            "force": (0.0, 30.0),
-        }
-        return [table[k][0] for k in kinds], [table[k][1] for k in kinds]
+        self.register_buffer("low", torch.tensor([fallback[k][0] for k in kinds], dtype=torch.float32))
+        self.register_buffer("high", torch.tensor([fallback[k][1] for k in kinds], dtype=torch.float32))
 
     def set_bounds(self, low: np.ndarray, high: np.ndarray) -> None:
-        """Set the min-max bounds (model-space dims); ranges below the per-kind minimum are widened."""
+        """Set the min-max bounds; ranges below the per-kind minimum are widened."""
         low_t = torch.as_tensor(np.asarray(low), dtype=torch.float32, device=self.low.device)
         high_t = torch.as_tensor(np.asarray(high), dtype=torch.float32, device=self.low.device)
         if low_t.shape != self.low.shape or high_t.shape != self.high.shape:
-            raise ValueError(f"action bounds must have shape {tuple(self.low.shape)}, got {tuple(low_t.shape)}")
+            raise ValueError(f"bounds must have shape {tuple(self.low.shape)}, got {tuple(low_t.shape)}")
         centre = 0.5 * (low_t + high_t)
         half = torch.maximum(0.5 * (high_t - low_t), 0.5 * self.min_range.to(low_t))
         self.low.copy_(centre - half)
@@ -101,6 +91,63 @@ class ActionNormalizer(nn.Module):
         return torch.where(self.minmax_mask, scaled, x)
 
 
+def _fallback_bounds(config: AcpUmiftConfig) -> dict[str, tuple[float, float]]:
+    return {
+        "position": (-config.fallback_position_range_m, config.fallback_position_range_m),
+        "rotation": (-1.0, 1.0),
+        "stiffness": (config.k_min_n_per_m, config.k_max_n_per_m),
+        "width": (0.0, 0.11),  # WSG50 stroke (issue 3)
+        "force": (0.0, 30.0),
+    }
+
+
+def action_normalizer(config: AcpUmiftConfig) -> MinMaxNormalizer:
+    """The model-space action chunk's normaliser (positions, stiffness, width, force min-max)."""
+    return MinMaxNormalizer(_dimension_kinds(config.model_action_names), _fallback_bounds(config))
+
+
+def pose_history_normalizer(config: AcpUmiftConfig) -> MinMaxNormalizer:
+    """The past poses' normaliser (relative to the current pose; positions min-max, rotation rows as they are).
+
+    Raw, a step's displacement is a hundredth of a metre beside features of order one, and the
+    network ignores it; UMI likewise range-normalises its relative pose observations.
+    """
+    kinds = (["position"] * 3 + ["rotation"] * 6) * config.n_obs_steps
+    # Until the dataset's bounds are set, [-1, 1] maps positions to themselves: a checkpoint saved
+    # before this normaliser existed loads without its bounds and sees the raw metres it trained on.
+    return MinMaxNormalizer(kinds, {"position": (-1.0, 1.0), "rotation": (-1.0, 1.0)})
+
+
+def _episode_rows(episode: np.ndarray, frame: np.ndarray, offsets: np.ndarray, max_anchors: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sort order, anchor rows and their ``offsets`` rows clamped to the episode (as LeRobot pads)."""
+    order = np.lexsort((frame, episode))
+    episode = episode[order]
+    starts = np.r_[0, np.flatnonzero(np.diff(episode)) + 1]
+    stops = np.r_[starts[1:], episode.size]
+    anchors, windows = [], []
+    for start, stop in zip(starts, stops):
+        rows = np.arange(start, stop)
+        anchors.append(rows)
+        windows.append(np.clip(rows[:, None] + offsets[None], start, stop - 1))
+    anchor, window = np.concatenate(anchors), np.concatenate(windows)
+    if anchor.size > max_anchors:
+        pick = np.random.default_rng(0).choice(anchor.size, max_anchors, replace=False)
+        anchor, window = anchor[pick], window[pick]
+    return order, anchor, window
+
+
+def relative_pose_history_bounds(
+    config: AcpUmiftConfig, state: np.ndarray, episode: np.ndarray, frame: np.ndarray, max_anchors: int = 20000
+) -> tuple[np.ndarray, np.ndarray]:
+    """Min and max of the flattened past poses (relative to each anchor's current pose) training will see."""
+    order, anchor, window = _episode_rows(episode, frame, np.asarray(config.observation_delta_indices), max_anchors)
+    state = state[order]
+    with torch.no_grad():
+        poses = torch.as_tensor(state[window, :9], dtype=torch.float64)
+        relative = relative_pose9(pose9_to_matrix(poses[:, -1]), poses).flatten(1).numpy()
+    return relative.min(axis=0), relative.max(axis=0)
+
+
 def relative_action_bounds(
     config: AcpUmiftConfig, action: np.ndarray, state: np.ndarray, episode: np.ndarray, frame: np.ndarray, max_anchors: int = 20000
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -109,21 +156,8 @@ def relative_action_bounds(
     Each frame is an anchor (the current pose at the last observation step); its chunk is the actions
     at ``action_delta_indices``, clamped to the episode as LeRobot pads them.
     """
-    order = np.lexsort((frame, episode))
-    action, state, episode = action[order], state[order], episode[order]
-    starts = np.r_[0, np.flatnonzero(np.diff(episode)) + 1]
-    stops = np.r_[starts[1:], episode.size]
-    anchors, chunks = [], []
-    offsets = np.asarray(config.action_delta_indices)
-    for start, stop in zip(starts, stops):
-        rows = np.arange(start, stop)
-        anchors.append(rows)
-        chunks.append(np.clip(rows[:, None] + offsets[None], start, stop - 1))
-    anchor = np.concatenate(anchors)
-    chunk = np.concatenate(chunks)
-    if anchor.size > max_anchors:
-        pick = np.random.default_rng(0).choice(anchor.size, max_anchors, replace=False)
-        anchor, chunk = anchor[pick], chunk[pick]
+    order, anchor, chunk = _episode_rows(episode, frame, np.asarray(config.action_delta_indices), max_anchors)
+    action, state = action[order], state[order]
     with torch.no_grad():
         world_T_current = pose9_to_matrix(torch.as_tensor(state[anchor, :9], dtype=torch.float64))
         model = dataset_action_to_model(torch.as_tensor(action[chunk], dtype=torch.float64), world_T_current, config.variant)
@@ -291,7 +325,8 @@ class AcpUmiftModel(nn.Module):
             batch_first=True,
         )
         self.obs_proj = nn.Linear(n_tokens * config.d_model, config.obs_feature_dim)
-        self.action_normalizer = ActionNormalizer(config)
+        self.action_normalizer = action_normalizer(config)
+        self.pose_history_normalizer = pose_history_normalizer(config)
         unet_settings = _UnetSettings(
             action_feature=PolicyFeature(type=FeatureType.ACTION, shape=(self.action_dim,)),
             down_dims=tuple(config.down_dims),
@@ -343,7 +378,7 @@ class AcpUmiftModel(nn.Module):
         with torch.autocast(device_type=state.device.type, enabled=False):  # poses stay fp32 under any autocast
             state = state.float()
             world_T_current = pose9_to_matrix(state[:, -1, :9])
-            past_poses = relative_pose9(world_T_current, state[..., :9]).flatten(1)
+            past_poses = self.pose_history_normalizer.normalize(relative_pose9(world_T_current, state[..., :9]).flatten(1))
         return torch.cat([fused.float(), past_poses], dim=-1), world_T_current
 
     def compute_loss(self, batch: dict[str, Tensor]) -> Tensor:
@@ -429,6 +464,8 @@ class AcpUmiftPolicy(PreTrainedPolicy):
             if columns is not None:
                 low, high = relative_action_bounds(config, columns["action"], columns["state"], columns["episode"], columns["frame"])
                 self.model.action_normalizer.set_bounds(low, high)
+                low, high = relative_pose_history_bounds(config, columns["state"], columns["episode"], columns["frame"])
+                self.model.pose_history_normalizer.set_bounds(low, high)
         # The weight average the policy acts with (and checkpoints store); never optimised.
         self.ema_model: AcpUmiftModel | None = None
         if config.use_ema:
@@ -438,7 +475,7 @@ class AcpUmiftPolicy(PreTrainedPolicy):
         self.reset()
 
     def set_action_bounds(self, low: np.ndarray, high: np.ndarray) -> None:
-        """Min-max bounds of the model-space action (see ``ActionNormalizer.set_bounds``), for both weight sets."""
+        """Min-max bounds of the model-space action (see ``MinMaxNormalizer.set_bounds``), for both weight sets."""
         for model in (self.model, self.ema_model):
             if model is not None:
                 model.action_normalizer.set_bounds(low, high)
@@ -479,7 +516,17 @@ class AcpUmiftPolicy(PreTrainedPolicy):
         unknown = sorted(k for k in state if not k.startswith("model."))
         if unknown:
             logger.warning("acp_umift checkpoint %s: ignoring unexpected tensors %s", model_file, unknown[:5])
-        model.model.load_state_dict(weights, strict=True)
+        result = model.model.load_state_dict(weights, strict=False)
+        # Checkpoints from before the pose-history normaliser lack its bounds; its identity fallback
+        # feeds them the raw poses they were trained on. Anything else missing is an error.
+        missing = [k for k in result.missing_keys if not k.startswith("pose_history_normalizer.")]
+        if missing or result.unexpected_keys:
+            raise RuntimeError(
+                f"acp_umift checkpoint {model_file} does not match this policy: missing {missing[:5]}, "
+                f"unexpected {result.unexpected_keys[:5]}. Was it trained with other --policy.* flags?"
+            )
+        if result.missing_keys:
+            logger.info("acp_umift checkpoint %s predates the pose-history normaliser: past poses stay raw", model_file)
         if model.ema_model is not None:
             model.ema_model.load_state_dict(model.model.state_dict())
         return model

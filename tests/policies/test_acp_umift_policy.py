@@ -477,3 +477,47 @@ def test_a_backbone_without_feature_maps_names_the_flag():
 
     with pytest.raises(RuntimeError, match="vision_pool"):
         AcpUmiftPolicy(tiny_config(vision_backbone="no_such_backbone", vision_pool="spatial_softmax"))
+
+
+def test_past_poses_enter_the_conditioning_on_the_unit_scale():
+    """A centimetre step must weigh like the image features: the past poses are min-max normalised
+    with the dataset's bounds before they join the conditioning (raw, 0.01 m was ignored)."""
+    from lerobot_policy_acp_umift.pose_ops import relative_pose9
+
+    policy = _policy()
+    policy.eval()
+    model = policy.model
+    bounds = np.zeros((2, 18))
+    bounds[0, :3], bounds[1, :3] = -0.01, 0.01  # past step within +-1 cm
+    bounds[:, 3:9] = bounds[:, 12:18] = [1, 0, 0, 0, 1, 0]
+    model.pose_history_normalizer.set_bounds(bounds[0], bounds[1])
+    batch = make_batch(seed=2)
+    with torch.no_grad():
+        conditioning, world_T_current = model.global_conditioning(dict(batch))
+        raw = relative_pose9(world_T_current, batch["observation.state"][..., :9].float()).flatten(1)
+    tail = conditioning[:, -18:]
+    torch.testing.assert_close(tail, model.pose_history_normalizer.normalize(raw))
+    torch.testing.assert_close(tail[:, :3], raw[:, :3] / 0.01)
+
+
+def test_a_checkpoint_from_before_the_pose_normaliser_loads_with_raw_poses_and_a_broken_one_fails(tmp_path):
+    from safetensors.torch import load_file, save_file
+
+    from lerobot_policy_acp_umift import AcpUmiftPolicy
+    from lerobot_policy_acp_umift.pose_ops import relative_pose9
+
+    policy = _policy()
+    policy.save_pretrained(tmp_path)
+    weights_file = tmp_path / "model.safetensors"
+    weights = load_file(weights_file)
+    save_file({k: v for k, v in weights.items() if "pose_history_normalizer" not in k}, weights_file)
+    loaded = AcpUmiftPolicy.from_pretrained(tmp_path)
+    batch = make_batch(seed=6)
+    with torch.no_grad():
+        conditioning, world_T_current = loaded.model.global_conditioning(dict(batch))
+    raw = relative_pose9(world_T_current, batch["observation.state"][..., :9].float()).flatten(1)
+    torch.testing.assert_close(conditioning[:, -18:], raw)
+
+    save_file({k: v for k, v in weights.items() if k != "model.obs_proj.weight"}, weights_file)
+    with pytest.raises(RuntimeError, match=r"does not match.*obs_proj"):
+        AcpUmiftPolicy.from_pretrained(tmp_path)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 from acp_helpers import tiny_config
 
@@ -73,3 +74,33 @@ def test_relative_action_bounds_cover_every_training_chunk():
             rel = np_matrix_to_pose9(np_relative_pose(np_pose9_to_matrix(poses[t]), np_pose9_to_matrix(poses[j])))
             assert np.all(rel[:3] >= low[:3] - 1e-9) and np.all(rel[:3] <= high[:3] + 1e-9)
     assert low[18] >= 200 and high[18] <= 3000 and high[20] <= 9
+
+
+def test_pose_history_bounds_are_tight_on_every_past_pose_and_normalise_them_to_unit_range():
+    from lerobot_policy_acp_umift.modeling_acp_umift import pose_history_normalizer, relative_pose_history_bounds
+
+    config = tiny_config("acp")
+    n = 30
+    episode = np.repeat([0, 1], n // 2)
+    frame = np.tile(np.arange(n // 2), 2)
+    state = np.zeros((n, 22))
+    state[:, :9] = np_matrix_to_pose9(_random_transforms(n, seed=5).numpy())
+    low, high = relative_pose_history_bounds(config, state, episode, frame)
+    assert low.shape == high.shape == (9 * config.n_obs_steps,)
+    # The last entry is the current pose relative to itself: zero translation, identity rotation rows.
+    np.testing.assert_allclose(low[-9:], [0, 0, 0, 1, 0, 0, 0, 1, 0], atol=1e-9)
+    # Each past translation is reached by some anchor (tight) and lies inside the bounds.
+    seen = []
+    for t in range(n):
+        start = 0 if episode[t] == 0 else n // 2
+        j = int(np.clip(t + config.observation_delta_indices[0], start, start + n // 2 - 1))
+        seen.append(np_matrix_to_pose9(np_relative_pose(np_pose9_to_matrix(state[t, :9]), np_pose9_to_matrix(state[j, :9]))))
+    seen = np.array(seen)
+    np.testing.assert_allclose(seen[:, :3].min(axis=0), low[:3], atol=1e-9)
+    np.testing.assert_allclose(seen[:, :3].max(axis=0), high[:3], atol=1e-9)
+    normalizer = pose_history_normalizer(config)
+    normalizer.set_bounds(low, high)
+    flat = torch.as_tensor(np.concatenate([seen, np.tile(low[-9:], (n, 1))], axis=1), dtype=torch.float32)
+    normalised = normalizer.normalize(flat)
+    assert normalised[:, :3].min() == pytest.approx(-1.0, abs=1e-5) and normalised[:, :3].max() == pytest.approx(1.0, abs=1e-5)
+    torch.testing.assert_close(normalised[:, 3:9], flat[:, 3:9])  # rotation rows pass through
