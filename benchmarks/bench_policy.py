@@ -24,23 +24,12 @@ import torch  # noqa: E402
 from lerobot.configs.types import FeatureType, PolicyFeature  # noqa: E402
 
 from lerobot_umift import features as F  # noqa: E402
+from lerobot_umift.demo import cpu_policy_kwargs  # noqa: E402
 
 PAPER = {"vision_backbone": "vit_base_patch32_clip_224.openai", "pretrained_backbone": False, "image_size": 224}
-# The small CPU configuration; `lerobot-train --policy.<field>=<value>` for each entry. test_vit is
-# timm's tiny ViT (64-d, random init, no download). fp32: bf16 autocast costs more than it saves here.
-SMALL = {
-    "vision_backbone": "test_vit",
-    "pretrained_backbone": False,
-    "image_size": 96,
-    "d_model": 128,
-    "n_heads": 4,
-    "dim_feedforward": 256,
-    "obs_feature_dim": 256,
-    "down_dims": (32, 64, 128),
-    "diffusion_step_embed_dim": 64,
-    "num_inference_steps": 8,
-}
-
+# The small CPU configuration of `umift demo` (lerobot_umift/demo.py CPU_POLICY_FLAGS): a tiny
+# random-init ConvNeXt read by a spatial soft-argmax. fp32: bf16 autocast costs more than it saves here.
+SMALL = cpu_policy_kwargs(96)
 
 def _features(image: int, action_dim: int = F.ACP_ACTION_DIM):
     inputs = {
@@ -172,8 +161,9 @@ def levers(args) -> None:
                   "down_dims": (256, 512, 1024), "diffusion_step_embed_dim": 128, "num_inference_steps": 16,
                   "use_amp": False}
     rows = [
-        ("resnet18 96px, paper head (d 768, UNet 256/512/1024, 16 st)", {**SMALL, **paper_head, "vision_backbone": "resnet18"}),
-        ("tiny ViT (test_vit) 96px, paper head", {**SMALL, **paper_head}),
+        ("resnet18 96px, paper head (d 768, UNet 256/512/1024, 16 st)", {**SMALL, **paper_head, "vision_backbone": "resnet18", "vision_pool": "backbone"}),
+        ("tiny ViT (test_vit) 96px, paper head", {**SMALL, **paper_head, "vision_backbone": "test_vit", "vision_pool": "backbone"}),
+        ("tiny ConvNeXt + soft-argmax 96px, paper head", {**SMALL, **paper_head}),
         ("  + fusion d 128", {**SMALL, **paper_head, "d_model": 128, "n_heads": 4, "dim_feedforward": 256,
                               "obs_feature_dim": 256}),
         ("  + UNet 32/64/128", {**SMALL, "num_inference_steps": 16}),

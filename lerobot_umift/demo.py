@@ -20,11 +20,16 @@ from pathlib import Path
 
 TASK = "WhiteboardWipe-v0"
 
-# The small CPU configuration of acp_umift (random-init tiny ViT encoders, narrow fusion and UNet,
+# The small CPU configuration of acp_umift (random-init tiny conv encoders, narrow fusion and UNet,
 # 8 DDIM steps). The paper-size network is the policy's default.
 CPU_POLICY_FLAGS = {
-    "vision_backbone": "test_vit",
-    "pretrained_backbone": "false",
+    # A 30k-parameter random-init ConvNeXt; its stride-8 map (12 x 12 at 96 px) is read by a spatial
+    # soft-argmax, which keeps where the eraser or spike is in the image. After 3000 steps on 30
+    # wiping demos its executed actions were 7 mm from the labels (1000 steps: 18 mm).
+    "vision_backbone": "test_convnext",
+    "vision_pool": "spatial_softmax",
+    "vision_feature_stage": 1,
+    "pretrained_backbone": "false",  # and so the backbones train at the main learning rate
     "d_model": 128,
     "n_heads": 4,
     "dim_feedforward": 256,
@@ -36,6 +41,16 @@ CPU_POLICY_FLAGS = {
     # what epsilon prediction (the paper's) had not after thousands (examples/reproduce_sim.sh).
     "prediction_type": "sample",
 }
+
+
+def cpu_policy_kwargs(image_size: int = 96) -> dict:
+    """``CPU_POLICY_FLAGS`` (+ ``image_size``) as typed ``AcpUmiftConfig`` keyword arguments, parsed the
+    way lerobot-train parses the flags (for benchmarks and tests that build the policy in-process)."""
+    import draccus
+    from lerobot_policy_acp_umift import AcpUmiftConfig
+
+    config = draccus.parse(AcpUmiftConfig, args=[flag.replace("--policy.", "--", 1) for flag in policy_flags(image_size)])
+    return {key: getattr(config, key) for key in (*CPU_POLICY_FLAGS, "image_size")}
 
 
 def _bin(name: str) -> str:

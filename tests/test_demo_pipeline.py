@@ -49,12 +49,14 @@ def test_printed_policy_flags_build_the_demo_policy_config(capsys):
     import draccus
     from lerobot_policy_acp_umift import AcpUmiftConfig
 
-    from lerobot_umift.demo import CPU_POLICY_FLAGS
+    from lerobot_umift.demo import CPU_POLICY_FLAGS, cpu_policy_kwargs
 
     assert umift(["demo", "--print-policy-flags", "--image-size", "64"]) == 0
     lines = capsys.readouterr().out.split()
     assert all(line.startswith("--policy.") for line in lines)
     config = draccus.parse(AcpUmiftConfig, args=[line.replace("--policy.", "--", 1) for line in lines])
     assert config.image_size == 64 and config.pretrained_backbone is False
-    for key, value in CPU_POLICY_FLAGS.items():
-        assert str(getattr(config, key)).replace(" ", "").replace("(", "[").replace(")", "]").lower() == str(value).lower(), key
+    typed = cpu_policy_kwargs(64)
+    assert {key: getattr(config, key) for key in typed} == typed
+    assert set(typed) == {*CPU_POLICY_FLAGS, "image_size"}
+    assert typed["vision_pool"] == "spatial_softmax" and typed["prediction_type"] == "sample"

@@ -35,11 +35,10 @@ class AcpUmiftConfig(PreTrainedConfig):
     Precision: ``--policy.use_amp=true`` runs the image encoders and fusion under bfloat16 autocast
     (training through LeRobot's accelerator, and inference); poses and, on CPU, the UNet stay fp32
     (its bf16 Conv1d path measured slower). It pays off for ViT-B/32 (AMX), not for tiny backbones.
-    Small CPU configuration (benchmarks/bench_policy.py SMALL): ``--policy.vision_backbone=test_vit
-    --policy.pretrained_backbone=false --policy.image_size=96 --policy.d_model=128 --policy.n_heads=4
-    --policy.dim_feedforward=256 --policy.obs_feature_dim=256 --policy.down_dims=[32,64,128]
-    --policy.diffusion_step_embed_dim=64 --policy.num_inference_steps=8 --policy.prediction_type=sample``
-    (the clean-chunk target learns in hundreds of CPU steps what epsilon, the paper's, needs thousands for).
+    Small CPU configuration: ``umift demo --print-policy-flags`` prints it (``lerobot_umift.demo.
+    CPU_POLICY_FLAGS`` says why each flag): a random-init tiny ConvNeXt read by a spatial soft-argmax
+    at 96 px, d_model 128, UNet 32/64/128, 8 DDIM steps and the clean-chunk target
+    (``prediction_type=sample``, which learns in hundreds of CPU steps what epsilon needs thousands for).
     Output: ``action`` as written by ``umift label`` (21-D, ``features.ACP_ACTION_NAMES``); the ``dp``
     variant also trains on a raw 10-D pose9 + width action. Whatever the variant, ``select_action``
     returns the 21-D ABSOLUTE action (poses in the base frame) that the env and robot execute:
