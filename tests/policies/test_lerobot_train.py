@@ -128,3 +128,27 @@ def test_lerobot_eval_runs_the_checkpoint_in_the_wiping_sim(acp_checkpoint, tmp_
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-5000:]
     assert list((out / "videos").rglob("*.mp4")), "lerobot-eval wrote no video"
     assert (out / "eval_info.json").is_file()
+
+
+def test_probe_policy_reports_fit_and_what_moves_the_actions(datasets, acp_checkpoint):
+    from lerobot_umift.evaluation.probe import IMAGES, POSE_HISTORY, WRENCH, probe_policy
+
+    report = probe_policy(acp_checkpoint, "local/labelled", datasets / "labelled", samples=6)
+    assert report.samples == 6
+    assert set(report.sensitivity_m) == {IMAGES, POSE_HISTORY, WRENCH}
+    # A random-init network reads its images and forces: swapping them moves the actions.
+    assert report.sensitivity_m[IMAGES] > 0 and report.sensitivity_m[WRENCH] > 0
+    assert report.label_spread_m > 0 and np.isfinite(report.executed_position_error_m)
+    assert report.stiffness_error_n_per_m is not None and 0 <= report.stiffness_error_n_per_m <= 2800
+    assert any("mm" in line for line in report.lines())
+    # The same probe twice gives the same figures (fixed frames and noise).
+    assert probe_policy(acp_checkpoint, "local/labelled", datasets / "labelled", samples=6) == report
+
+
+def test_probe_policy_on_the_wrong_dataset_names_the_command(datasets, acp_checkpoint):
+    from lerobot_umift.evaluation.probe import probe_policy
+
+    with pytest.raises(ValueError, match=r"21-D action.*10-D.*umift label"):
+        probe_policy(acp_checkpoint, "local/raw", datasets / "raw", samples=4)
+    with pytest.raises(FileNotFoundError, match="--root"):
+        probe_policy(acp_checkpoint, "local/none", datasets / "nowhere", samples=4)

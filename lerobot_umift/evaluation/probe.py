@@ -1,0 +1,163 @@
+"""What a trained acp_umift checkpoint has learnt, measured on its own training frames.
+
+Two questions a rollout cannot answer: how close are the executed actions to the labels (the fit),
+and which inputs move them (does the policy look at the images, the finger forces, its past poses)?
+For ``samples`` random frames of the dataset, with the same denoising noise throughout:
+
+- ``executed_position_error_m``: mean distance of the executed reference positions to the labels.
+- ``label_spread_m``: the same distance between the labelled motions (relative to the current
+  position) of two different frames; a policy that ignored its observations would score about this.
+- ``sensitivity_m``: for each input group, the mean change of the executed reference positions when
+  that input is taken from another frame. The pose history is swapped as motion: the other frame's
+  past poses, relative to its current pose, are re-anchored at this frame's current pose.
+
+``umift probe-policy CHECKPOINT --repo-id ... --root ...`` prints them.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from lerobot_umift import features as F
+
+IMAGES = "images"
+POSE_HISTORY = "pose history"
+WRENCH = "wrench window"
+
+
+@dataclass(frozen=True)
+class ProbeReport:
+    """Fit and input sensitivity of a checkpoint on ``samples`` dataset frames (distances in metres)."""
+
+    samples: int
+    executed_position_error_m: float
+    label_spread_m: float
+    stiffness_error_n_per_m: float | None = None  # acp only
+    grasp_force_error_n: float | None = None  # acp and dp_force
+    sensitivity_m: dict[str, float] = field(default_factory=dict)
+
+    def lines(self) -> list[str]:
+        """Human-readable summary."""
+        out = [
+            f"{self.samples} frames; executed reference position vs label: {1e3 * self.executed_position_error_m:.1f} mm "
+            f"(labelled motions of two different frames: {1e3 * self.label_spread_m:.1f} mm)",
+        ]
+        if self.stiffness_error_n_per_m is not None:
+            out.append(f"executed stiffness vs label: {self.stiffness_error_n_per_m:.0f} N/m")
+        if self.grasp_force_error_n is not None:
+            out.append(f"executed grasp force vs label: {self.grasp_force_error_n:.2f} N")
+        for name, change in self.sensitivity_m.items():
+            out.append(f"taking the {name} from another frame moves the executed positions by {1e3 * change:.1f} mm")
+        return out
+
+
+def _reanchored_history(state, permutation):
+    """``state`` (B, T, D) with each row's past poses replaced by row ``permutation[i]``'s motion."""
+    from lerobot_policy_acp_umift.pose_ops import absolute_pose9, pose9_to_matrix, relative_pose9
+
+    poses = state[..., :9].double()
+    other = poses[permutation]
+    motion = relative_pose9(pose9_to_matrix(other[:, -1]), other)  # the other frame's history, relative to its current
+    swapped = state.clone()
+    swapped[..., :9] = absolute_pose9(pose9_to_matrix(poses[:, -1]), motion).to(state.dtype)
+    return swapped
+
+
+def probe_policy(checkpoint: str | Path, repo_id: str, root: str | Path, samples: int = 32, seed: int = 0) -> ProbeReport:
+    """Measure the fit and input sensitivity of ``checkpoint`` on frames of the dataset at ``root``."""
+    import torch
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_umift.evaluation.rollout import load_policy
+
+    if samples < 2:
+        raise ValueError(f"samples must be >= 2 (the label spread compares two frames), got {samples}")
+    policy, preprocessor, _ = load_policy(checkpoint)
+    config = policy.config
+    if config.type != "acp_umift":
+        raise ValueError(f"{checkpoint} is a {config.type!r} policy; probe-policy reads acp_umift checkpoints")
+    model = policy.acting_model
+    info_path = Path(root) / "meta" / "info.json"
+    if not info_path.is_file():
+        raise FileNotFoundError(f"no LeRobotDataset at {root} (missing {info_path}); pass the --root the policy was trained on")
+    meta = LeRobotDataset(repo_id, root=root).meta
+    keys = [*config.input_features, "action"]
+    missing = [key for key in keys if key not in meta.features]
+    if missing:
+        raise ValueError(
+            f"{root} lacks {missing}, which {checkpoint} was trained on: probe it on the dataset it was trained "
+            "on (`umift label` writes the ACP action and the wrench window)"
+        )
+    expected, found = tuple(config.output_features["action"].shape), tuple(meta.features["action"]["shape"])
+    if expected != found:
+        raise ValueError(
+            f"{checkpoint} predicts a {expected[0]}-D action but {root} holds {found[0]}-D actions: probe it on the "
+            "dataset it was trained on (`umift label` writes the 21-D ACP action)"
+        )
+    delta = {key: [i / meta.fps for i in config.observation_delta_indices] for key in config.input_features}
+    delta["action"] = [i / meta.fps for i in config.action_delta_indices]
+    dataset = LeRobotDataset(repo_id, root=root, delta_timestamps=delta)
+    rng = np.random.default_rng(seed)
+    frames = [dataset[int(i)] for i in rng.choice(len(dataset), size=min(samples, len(dataset)), replace=False)]
+    batch = {key: torch.stack([frame[key] for frame in frames]) for key in keys}
+    batch = preprocessor(batch)
+    n = batch["action"].shape[0]
+    noise = torch.randn(n, config.horizon, len(config.model_action_names), generator=torch.Generator().manual_seed(seed))
+    start = config.n_obs_steps - 1 + config.action_lead_steps
+    label = batch["action"][:, start : start + config.n_action_steps].float()
+    permutation = torch.roll(torch.arange(n), 1)
+
+    def executed(inputs) -> torch.Tensor:
+        return model.generate_actions(inputs, noise=noise)
+
+    with torch.no_grad():
+        predicted = executed(batch)
+        swaps = {IMAGES: {key: batch[key][permutation] for key in (F.RGB_KEY, F.DEPTH_KEY) if key in batch}}
+        swaps[POSE_HISTORY] = {"observation.state": _reanchored_history(batch["observation.state"], permutation)}
+        if config.uses_wrench:
+            swaps[WRENCH] = {F.WRENCH_WINDOW_KEY: batch[F.WRENCH_WINDOW_KEY][permutation]}
+        sensitivity = {
+            name: float((executed({**batch, **swapped})[..., :3] - predicted[..., :3]).norm(dim=-1).mean())
+            for name, swapped in swaps.items()
+        }
+
+    def distance(a, b) -> float:
+        return float((a[..., :3] - b[..., :3]).norm(dim=-1).mean())
+
+    # The spread compares motions, not places: each label chunk relative to its own current position.
+    current = batch["observation.state"][:, -1:, :3].float()
+    motion = label[..., :3] - current
+
+    full_label = label.shape[-1] == F.ACP_ACTION_DIM
+    return ProbeReport(
+        samples=n,
+        executed_position_error_m=distance(predicted, label),
+        label_spread_m=distance(motion[permutation], motion),
+        stiffness_error_n_per_m=float((predicted[..., 18] - label[..., 18]).abs().mean()) if config.variant == "acp" else None,
+        grasp_force_error_n=(
+            float((predicted[..., 20] - label[..., 20]).abs().mean()) if config.variant != "dp" and full_label else None
+        ),
+        sensitivity_m=sensitivity,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``umift probe-policy``."""
+    report = probe_policy(args.checkpoint, args.repo_id, args.root, args.samples, args.seed)
+    print("\n".join(report.lines()))
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``umift probe-policy``."""
+    parser = subparsers.add_parser("probe-policy", help="fit and input sensitivity of an acp_umift checkpoint on its dataset")
+    parser.add_argument("checkpoint", help="a pretrained_model folder written by lerobot-train")
+    parser.add_argument("--repo-id", required=True, help="the dataset's repo id (as given to lerobot-train)")
+    parser.add_argument("--root", required=True, help="the dataset's local folder (as given to lerobot-train)")
+    parser.add_argument("--samples", type=int, default=32, help="random frames to probe")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.set_defaults(func=run)
