@@ -25,7 +25,8 @@ TASK = "WhiteboardWipe-v0"
 CPU_POLICY_FLAGS = {
     # A 30k-parameter random-init ConvNeXt; its stride-8 map (12 x 12 at 96 px) is read by a spatial
     # soft-argmax, which keeps where the eraser or spike is in the image. After 3000 steps on 30
-    # wiping demos its executed actions were 7 mm from the labels (1000 steps: 18 mm).
+    # wiping demos its executed actions were 7 mm from the labels (1000 steps: 18 mm); the tiny ViT
+    # (test_vit, vision_pool=backbone) fitted as well at 3000 steps (docs/results.md, run B).
     "vision_backbone": "test_convnext",
     "vision_pool": "spatial_softmax",
     "vision_feature_stage": 1,

@@ -70,7 +70,7 @@ def _reanchored_history(state, permutation):
 def probe_policy(checkpoint: str | Path, repo_id: str, root: str | Path, samples: int = 32, seed: int = 0) -> ProbeReport:
     """Measure the fit and input sensitivity of ``checkpoint`` on frames of the dataset at ``root``."""
     import torch
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
 
     from lerobot_umift.evaluation.rollout import load_policy
 
@@ -84,7 +84,7 @@ def probe_policy(checkpoint: str | Path, repo_id: str, root: str | Path, samples
     info_path = Path(root) / "meta" / "info.json"
     if not info_path.is_file():
         raise FileNotFoundError(f"no LeRobotDataset at {root} (missing {info_path}); pass the --root the policy was trained on")
-    meta = LeRobotDataset(repo_id, root=root).meta
+    meta = LeRobotDatasetMetadata(repo_id, root=root)
     keys = [*config.input_features, "action"]
     missing = [key for key in keys if key not in meta.features]
     if missing:
@@ -111,36 +111,31 @@ def probe_policy(checkpoint: str | Path, repo_id: str, root: str | Path, samples
     label = batch["action"][:, start : start + config.n_action_steps].float()
     permutation = torch.roll(torch.arange(n), 1)
 
-    def executed(inputs) -> torch.Tensor:
-        return model.generate_actions(inputs, noise=noise)
+    def distance(a, b) -> float:
+        return float((a[..., :3] - b[..., :3]).norm(dim=-1).mean())
 
     with torch.no_grad():
-        predicted = executed(batch)
+        predicted = model.generate_actions(batch, noise=noise)
         swaps = {IMAGES: {key: batch[key][permutation] for key in (F.RGB_KEY, F.DEPTH_KEY) if key in batch}}
         swaps[POSE_HISTORY] = {"observation.state": _reanchored_history(batch["observation.state"], permutation)}
         if config.uses_wrench:
             swaps[WRENCH] = {F.WRENCH_WINDOW_KEY: batch[F.WRENCH_WINDOW_KEY][permutation]}
         sensitivity = {
-            name: float((executed({**batch, **swapped})[..., :3] - predicted[..., :3]).norm(dim=-1).mean())
+            name: distance(model.generate_actions({**batch, **swapped}, noise=noise), predicted)
             for name, swapped in swaps.items()
         }
-
-    def distance(a, b) -> float:
-        return float((a[..., :3] - b[..., :3]).norm(dim=-1).mean())
 
     # The spread compares motions, not places: each label chunk relative to its own current position.
     current = batch["observation.state"][:, -1:, :3].float()
     motion = label[..., :3] - current
 
-    full_label = label.shape[-1] == F.ACP_ACTION_DIM
     return ProbeReport(
         samples=n,
         executed_position_error_m=distance(predicted, label),
         label_spread_m=distance(motion[permutation], motion),
         stiffness_error_n_per_m=float((predicted[..., 18] - label[..., 18]).abs().mean()) if config.variant == "acp" else None,
-        grasp_force_error_n=(
-            float((predicted[..., 20] - label[..., 20]).abs().mean()) if config.variant != "dp" and full_label else None
-        ),
+        # only dp may train on the 10-D position action; the shape check above holds the rest to 21-D
+        grasp_force_error_n=float((predicted[..., 20] - label[..., 20]).abs().mean()) if config.variant != "dp" else None,
         sensitivity_m=sensitivity,
     )
 
