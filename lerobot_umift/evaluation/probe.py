@@ -43,8 +43,10 @@ class ProbeReport:
     def lines(self) -> list[str]:
         """Human-readable summary."""
         out = [
-            f"{self.samples} frames; executed reference position vs label: {1e3 * self.executed_position_error_m:.1f} mm "
-            f"(labelled motions of two different frames: {1e3 * self.label_spread_m:.1f} mm)",
+            (
+                f"{self.samples} frames; executed reference position vs label: {1e3 * self.executed_position_error_m:.1f} mm "
+                f"(labelled motions of two different frames: {1e3 * self.label_spread_m:.1f} mm)"
+            ),
         ]
         if self.stiffness_error_n_per_m is not None:
             out.append(f"executed stiffness vs label: {self.stiffness_error_n_per_m:.0f} N/m")
@@ -57,7 +59,11 @@ class ProbeReport:
 
 def _reanchored_history(state, permutation):
     """``state`` (B, T, D) with each row's past poses replaced by row ``permutation[i]``'s motion."""
-    from lerobot_policy_acp_umift.pose_ops import absolute_pose9, pose9_to_matrix, relative_pose9
+    from lerobot_policy_acp_umift.pose_ops import (
+        absolute_pose9,
+        pose9_to_matrix,
+        relative_pose9,
+    )
 
     poses = state[..., :9].double()
     other = poses[permutation]
