@@ -75,8 +75,9 @@ wrench_left = blocks[..., 1:7][valid]      # (samples, 6), sensor frame
 wrench_right = blocks[..., 7:13][valid]
 ```
 
-`umift label` turns the block into the 2-D `observation.wrench_block` / `observation.wrench_window`
-features a policy trains on, and adds the ACP action labels.
+`umift label` turns the block into the 2-D `observation.wrench_window` feature a policy trains on, and
+adds the ACP action labels; this raw dataset stays the full-rate record (`--keep-wrench-block` also
+copies it into the labelled one as `observation.wrench_block`).
 
 ## Frames and conventions
 

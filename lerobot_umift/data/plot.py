@@ -2,7 +2,7 @@
 
 Wrenches are drawn at full rate from the lossless per-frame block (every CoinFT sample), not the
 one-per-frame state values; it reads a raw recording (block flattened in ``observation.state``) or a
-labelled dataset (2-D ``observation.wrench_block``).
+dataset with the 2-D ``observation.wrench_block`` (``umift label --keep-wrench-block``).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_umift.features import RGB_KEY, STATE_SLICES, WRENCH_BLOCK_KEY, block_rows_from_names, split_raw_state
+from lerobot_umift.features import RGB_KEY, STATE_SLICES, WRENCH_BLOCK_KEY, WRENCH_WINDOW_KEY, block_rows_from_names, split_raw_state
 from lerobot_umift.recording.alignment import unblock
 
 FIGURE_SIZE_IN = (12.0, 10.0)
@@ -45,6 +45,11 @@ def episode_series(dataset, episode: int) -> dict[str, np.ndarray]:
         names = features["observation.state"]["names"]
         block_rows = block_rows_from_names(names)
         if block_rows == 0:
+            if WRENCH_WINDOW_KEY in features:  # a `umift label` output, written without the block
+                raise PlotError(
+                    "this labelled dataset has no full-rate wrench block (`umift label` leaves it out): plot the "
+                    "dataset it was labelled from, or label again with --keep-wrench-block"
+                )
             raise PlotError("this dataset has no full-rate wrench block: record it with umi_ft_handheld or convert it with `umift convert`")
         state, blocks = split_raw_state(states, block_rows)
     wrench_times, wrenches = unblock(blocks, frame_times)

@@ -28,6 +28,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--window", type=int, default=defaults.smoothing_window_samples, help="moving-average window, samples at 360 Hz"
     )
+    parser.add_argument(
+        "--keep-wrench-block",
+        action="store_true",
+        help="also copy the full-rate observation.wrench_block (no policy reads it, and it makes lerobot-train's "
+        "loader about twice as slow; the source dataset keeps it either way)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -40,7 +46,9 @@ def run(args: argparse.Namespace) -> int:
         f_high_n=args.f_high,
         smoothing_window_samples=args.window,
     )
-    dataset = label_dataset(args.repo_id, args.root, args.output_repo_id, args.output_root, config)
+    dataset = label_dataset(
+        args.repo_id, args.root, args.output_repo_id, args.output_root, config, keep_wrench_block=args.keep_wrench_block
+    )
     stiffness = dataset.meta.stats["action"]
     print(
         f"wrote {dataset.meta.total_episodes} episodes, {dataset.meta.total_frames} frames to {dataset.root}; "

@@ -11,6 +11,13 @@ Two source layouts are accepted:
 Everything else is kept as recorded (videos are copied, not re-encoded); ``action`` is replaced by
 the labels and the DP baseline's 10-D position action is written beside it as ``action.position``.
 Statistics of every new feature are computed here.
+
+The full-rate ``observation.wrench_block`` is left out of the labelled copy unless asked for
+(``keep_wrench_block``): the labelled dataset is what ``lerobot-train`` reads, LeRobot fetches every
+``observation.*`` feature at every observation step of every sample, and its row formatting pays
+for every column on each fetch. The 72 x 13 block, which no policy reads, doubled the loader's
+cost (29 -> 16 ms a sample on 2837 wiping frames). The source dataset keeps the block, so
+nothing recorded is lost: ``umift plot`` reads it there.
 """
 
 from __future__ import annotations
@@ -196,8 +203,13 @@ def label_dataset(
     output_repo_id: str,
     output_root: str | Path,
     config: AcpLabelConfig | None = None,
+    keep_wrench_block: bool = False,
 ):
-    """Write a labelled copy of dataset ``repo_id`` at ``output_root``; returns the new LeRobotDataset."""
+    """Write a labelled copy of dataset ``repo_id`` at ``output_root``; returns the new LeRobotDataset.
+
+    ``keep_wrench_block`` also writes the full-rate ``observation.wrench_block`` into the copy (off by
+    default: it slows training and stays in the source dataset; see the module docstring).
+    """
     from lerobot.datasets.dataset_tools import modify_features
     from lerobot.datasets.io_utils import write_stats
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -229,7 +241,10 @@ def label_dataset(
             table.state.astype(np.float32),
             {"dtype": "float32", "shape": (F.STATE_DIM,), "names": list(F.STATE_NAMES)},
         )
-        for key, array in ((F.WRENCH_BLOCK_KEY, table.block), (F.WRENCH_WINDOW_KEY, policy_windows(table))):
+        restored = {F.WRENCH_WINDOW_KEY: policy_windows(table)}
+        if keep_wrench_block:
+            restored[F.WRENCH_BLOCK_KEY] = table.block
+        for key, array in restored.items():
             if key in source.meta.features:
                 remove.append(key)
             first[key] = (array.astype(np.float32), {"dtype": "float32", "shape": tuple(array.shape[1:]), "names": None})
@@ -238,6 +253,8 @@ def label_dataset(
             f"dataset is missing ['{F.WRENCH_WINDOW_KEY}'] (and has no raw wrench block to rebuild it from): "
             f"{LABEL_COMMAND_HINT}"
         )
+    if not keep_wrench_block and F.WRENCH_BLOCK_KEY in source.meta.features and F.WRENCH_BLOCK_KEY not in remove:
+        remove.append(F.WRENCH_BLOCK_KEY)
 
     scratch = Path(tempfile.mkdtemp(prefix="umift-label-", dir=output_root.parent if output_root.parent.exists() else None))
     try:

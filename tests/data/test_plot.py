@@ -48,3 +48,15 @@ def test_a_bad_episode_index_is_one_clear_line(dataset_root, tmp_path, capsys):
     assert not (tmp_path / "x.png").exists()
     assert umift(["plot-episode", str(tmp_path), "0", "--output", str(tmp_path / "y.png")]) == 2
     assert "not a LeRobotDataset" in capsys.readouterr().err
+
+
+def test_a_labelled_dataset_points_to_its_source_for_the_full_rate_plot(dataset_root, tmp_path, capsys):
+    from lerobot_umift.labels.dataset import label_dataset
+
+    label_dataset("local/ds", dataset_root, "local/lab", tmp_path / "lab")
+    assert umift(["plot-episode", str(tmp_path / "lab"), "0", "--output", str(tmp_path / "lab.png")]) == 2
+    assert "plot the dataset it was labelled from, or label again with --keep-wrench-block" in capsys.readouterr().err
+    label_dataset("local/ds", dataset_root, "local/kept", tmp_path / "kept", keep_wrench_block=True)
+    kept, source = (episode_series(load_dataset(name, root), 1) for name, root in (("local/kept", tmp_path / "kept"), ("local/ds", dataset_root)))
+    np.testing.assert_allclose(kept["wrench_left"], source["wrench_left"], atol=1e-6)
+    np.testing.assert_allclose(kept["wrench_times_s"], source["wrench_times_s"], atol=1e-9)

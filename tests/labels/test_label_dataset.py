@@ -33,6 +33,10 @@ def test_label_command_round_trip(raw_dataset, tmp_path):
     assert labelled.meta.total_episodes == 2 and len(labelled) == len(source)
     for key in ("observation.state", F.WRENCH_WINDOW_KEY, F.RGB_KEY, F.DEPTH_KEY):
         assert labelled.meta.features[key]["shape"] == source.meta.features[key]["shape"]
+    # The full-rate block stays in the source only: the loader would fetch it with every sample.
+    assert F.WRENCH_BLOCK_KEY in source.meta.features
+    assert F.WRENCH_BLOCK_KEY not in labelled.meta.features and F.WRENCH_BLOCK_KEY not in labelled.meta.stats
+    assert F.WRENCH_BLOCK_KEY not in labelled[0]
 
     expected = label_episodes_of(source.hf_dataset, source.meta.features, AcpLabelConfig())
     stiffness = []
@@ -83,8 +87,8 @@ def test_raw_lerobot_record_layout_is_restored_to_the_contract(raw_dataset, tmp_
     flat = LeRobotDataset("local/flat", root=tmp_path / "flat")
     assert flat.meta.features["observation.state"]["shape"][0] == F.STATE_DIM + F.wrench_block_rows(10) * 13
     assert F.WRENCH_WINDOW_KEY not in flat.meta.features
-    restored = label_dataset("local/flat", tmp_path / "flat", "local/restored", tmp_path / "restored")
-    reference = label_dataset("local/raw", raw_dataset, "local/ref", tmp_path / "ref")
+    restored = label_dataset("local/flat", tmp_path / "flat", "local/restored", tmp_path / "restored", keep_wrench_block=True)
+    reference = label_dataset("local/raw", raw_dataset, "local/ref", tmp_path / "ref", keep_wrench_block=True)
     assert restored.meta.features["observation.state"]["names"] == list(F.STATE_NAMES)
     for key in ("action", F.POSITION_ACTION_KEY, "observation.state", F.WRENCH_WINDOW_KEY, F.WRENCH_BLOCK_KEY):
         assert tuple(restored.meta.features[key]["shape"]) == tuple(reference.meta.features[key]["shape"]), key
@@ -122,7 +126,7 @@ def test_a_converted_session_labels_to_the_contract_layout(tmp_path):
     rows = F.block_rows_from_names(converted.meta.features["observation.state"]["names"])
     labelled = label_dataset("local/conv", tmp_path / "conv", "local/conv_lab", tmp_path / "lab")
     assert labelled.meta.features["observation.state"]["shape"] == (F.STATE_DIM,)
-    assert labelled.meta.features[F.WRENCH_BLOCK_KEY]["shape"] == (rows, 13)
+    assert F.WRENCH_BLOCK_KEY not in labelled.meta.features  # the converted source keeps it
     assert labelled.meta.features[F.WRENCH_WINDOW_KEY]["shape"] == (F.WRENCH_WINDOW_LENGTH, 12)
     last = len(labelled) - 1
     sample, raw = labelled[last], converted[last]
@@ -134,3 +138,18 @@ def test_a_converted_session_labels_to_the_contract_layout(tmp_path):
     action = sample["action"].numpy()
     assert 200.0 <= action[18] <= 3000.0
     np.testing.assert_allclose(action[:9], state[:9], atol=1e-6)  # reference = the recorded pose
+
+
+def test_keep_wrench_block_copies_the_full_rate_record(raw_dataset, tmp_path):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_umift.cli import main
+
+    out_root = tmp_path / "kept"
+    argv = ["label", "local/raw", "--root", str(raw_dataset), "--output-repo-id", "local/kept", "--output-root", str(out_root)]
+    assert main([*argv, "--keep-wrench-block"]) == 0
+    source = LeRobotDataset("local/raw", root=raw_dataset)
+    kept = LeRobotDataset("local/kept", root=out_root)
+    assert kept.meta.features[F.WRENCH_BLOCK_KEY]["shape"] == source.meta.features[F.WRENCH_BLOCK_KEY]["shape"]
+    for index in (0, 27):
+        torch.testing.assert_close(kept[index][F.WRENCH_BLOCK_KEY], source[index][F.WRENCH_BLOCK_KEY], equal_nan=True)
