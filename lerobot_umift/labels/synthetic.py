@@ -125,7 +125,7 @@ def write_dataset(
             state = np.concatenate(
                 [streams["tcp_pose9"][i], [streams["gripper_width_m"][i]], wrenches[now]]
             ).astype(np.float32)
-            shade = np.uint8(40 + 8 * i)
+            shade = np.uint8((40 + 8 * i) % 256)  # a frame-dependent grey, wrapping for long episodes
             frame = {
                 "observation.state": np.concatenate([state, block.reshape(-1)]) if raw_layout else state,
                 F.RGB_KEY: np.full((image_size, image_size, 3), shade, np.uint8),
