@@ -37,6 +37,8 @@ class ProbeReport:
     executed_position_error_m: float
     label_spread_m: float
     stiffness_error_n_per_m: float | None = None  # acp only
+    spring_force_error_n: float | None = None  # acp only: k * (virtual - reference), what the press asks for
+    label_spring_force_n: float | None = None  # acp only: the labels' mean spring force, for scale
     grasp_force_error_n: float | None = None  # acp and dp_force
     sensitivity_m: dict[str, float] = field(default_factory=dict)
 
@@ -50,6 +52,11 @@ class ProbeReport:
         ]
         if self.stiffness_error_n_per_m is not None:
             out.append(f"executed stiffness vs label: {self.stiffness_error_n_per_m:.0f} N/m")
+        if self.spring_force_error_n is not None:
+            out.append(
+                f"executed spring force k x (virtual - reference) vs label: {self.spring_force_error_n:.2f} N "
+                f"(the labels' mean: {self.label_spring_force_n:.2f} N)"
+            )
         if self.grasp_force_error_n is not None:
             out.append(f"executed grasp force vs label: {self.grasp_force_error_n:.2f} N")
         for name, change in self.sensitivity_m.items():
@@ -131,6 +138,10 @@ def probe_policy(checkpoint: str | Path, repo_id: str, root: str | Path, samples
             for name, swapped in swaps.items()
         }
 
+    def spring_n(action):
+        return action[..., 18:19] * (action[..., 9:12] - action[..., 0:3])
+
+    acp = config.variant == "acp"
     # The spread compares motions, not places: each label chunk relative to its own current position.
     current = batch["observation.state"][:, -1:, :3].float()
     motion = label[..., :3] - current
@@ -139,7 +150,9 @@ def probe_policy(checkpoint: str | Path, repo_id: str, root: str | Path, samples
         samples=n,
         executed_position_error_m=distance(predicted, label),
         label_spread_m=distance(motion[permutation], motion),
-        stiffness_error_n_per_m=float((predicted[..., 18] - label[..., 18]).abs().mean()) if config.variant == "acp" else None,
+        stiffness_error_n_per_m=float((predicted[..., 18] - label[..., 18]).abs().mean()) if acp else None,
+        spring_force_error_n=float((spring_n(predicted) - spring_n(label)).norm(dim=-1).mean()) if acp else None,
+        label_spring_force_n=float(spring_n(label).norm(dim=-1).mean()) if acp else None,
         # only dp may train on the 10-D position action; the shape check above holds the rest to 21-D
         grasp_force_error_n=float((predicted[..., 20] - label[..., 20]).abs().mean()) if config.variant != "dp" else None,
         sensitivity_m=sensitivity,

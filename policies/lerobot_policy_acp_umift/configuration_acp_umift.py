@@ -15,6 +15,9 @@ from .ema import EmaSchedule
 
 VARIANTS = ("acp", "dp_force", "dp")
 DEPTH_UNITS = {"mm": 1e-3, "m": 1.0}
+VIRTUAL_TARGET_ENCODINGS = ("pose", "spring_force")
+# The model-space names of the virtual target's position under virtual_target_encoding=spring_force.
+SPRING_FORCE_NAMES = ("spring_force.fx", "spring_force.fy", "spring_force.fz")
 
 
 # Backbone learning rate of the public code, for fine-tuning the pretrained CLIP ViT.
@@ -62,6 +65,15 @@ class AcpUmiftConfig(PreTrainedConfig):
             action (hold still). LeRobot's diffusion policy drops ``horizon - n_action_steps -
             n_obs_steps + 1`` frames, which for 2-4 s demonstrations would hide the whole contact
             phase at their end from training.
+        virtual_target_encoding: how the ``acp`` head predicts the virtual target's position (the
+            21-D action it returns is the same either way). ``pose`` (SPEC 6): as a pose relative to
+            the current one, like the reference. ``spring_force``: as the spring force the controller
+            will command, ``k * (p_virtual - p_reference)`` in the current TCP frame (N; the labels'
+            smoothed contact force, SPEC 5), decoded as ``p_reference + force / k``. A denoiser that
+            settles near the mean of a chunk whose contact starts at different times averages ``k``
+            and the offset separately under ``pose``, and the mean of ``k_max`` (offset 0) and ``k_min``
+            (full offset) times half the offset asks for several times the labels' force; under
+            ``spring_force`` the averaged force is still a force of the labels' size.
         vision_backbone: timm model name of the RGB and depth encoders (separate weights).
         pretrained_backbone: load the backbone's pretrained weights (a download); false for offline/CPU.
         image_size: side of the square image fed to the backbone after crop and resize.
@@ -116,6 +128,8 @@ class AcpUmiftConfig(PreTrainedConfig):
             "ACTION": NormalizationMode.IDENTITY,
         }
     )
+
+    virtual_target_encoding: str = "pose"
 
     vision_backbone: str = "vit_base_patch32_clip_224.openai"
     pretrained_backbone: bool = True
@@ -187,6 +201,11 @@ class AcpUmiftConfig(PreTrainedConfig):
             ) from error
         if self.variant not in VARIANTS:
             raise ValueError(f"AcpUmiftConfig.variant must be one of {VARIANTS}, got {self.variant!r}")
+        if self.virtual_target_encoding not in VIRTUAL_TARGET_ENCODINGS:
+            raise ValueError(
+                f"AcpUmiftConfig.virtual_target_encoding must be one of {VIRTUAL_TARGET_ENCODINGS}, got "
+                f"{self.virtual_target_encoding!r}: use --policy.virtual_target_encoding=pose (the paper's) or spring_force"
+            )
         if self.depth_unit not in DEPTH_UNITS:
             raise ValueError(f"AcpUmiftConfig.depth_unit must be one of {tuple(DEPTH_UNITS)}, got {self.depth_unit!r}")
         for name in ("n_obs_steps", "horizon", "n_action_steps", "image_size", "d_model", "n_heads", "obs_feature_dim"):
@@ -252,6 +271,8 @@ class AcpUmiftConfig(PreTrainedConfig):
     def model_action_names(self) -> tuple[str, ...]:
         """Names of the action dimensions the diffusion head predicts for this variant."""
         if self.variant == "acp":
+            if self.virtual_target_encoding == "spring_force":
+                return F.REFERENCE_POSE_NAMES + SPRING_FORCE_NAMES + F.ACP_ACTION_NAMES[12:]
             return F.ACP_ACTION_NAMES
         if self.variant == "dp_force":
             return F.REFERENCE_POSE_NAMES + (F.ACTION_WIDTH_NAME, F.GRASP_FORCE_NAME)

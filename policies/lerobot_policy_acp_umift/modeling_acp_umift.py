@@ -28,7 +28,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_umift import features as UF
 
-from .configuration_acp_umift import DEPTH_UNITS, AcpUmiftConfig
+from .configuration_acp_umift import DEPTH_UNITS, SPRING_FORCE_NAMES, AcpUmiftConfig
 from .ema import update_average
 from .pose_ops import dataset_action_to_model, model_action_to_absolute, pose9_to_matrix, relative_pose9
 
@@ -37,14 +37,16 @@ logger = logging.getLogger(__name__)
 OBS_KEYS = (OBS_STATE, UF.RGB_KEY, UF.DEPTH_KEY, UF.WRENCH_WINDOW_KEY)
 # Smallest normalisation range per kind of dimension, so a constant label (e.g. stiffness always
 # k_max in a free-space dataset) does not blow up.
-_MIN_RANGE = {"position": 1e-3, "stiffness": 1.0, "width": 1e-3, "force": 0.1}
+_MIN_RANGE = {"position": 1e-3, "stiffness": 1.0, "width": 1e-3, "force": 0.1, "spring_force": 0.1}
 
 
 def _dimension_kinds(names: tuple[str, ...]) -> list[str]:
     kinds = []
     for name in names:
         field = name.split(".")[-1]
-        if field in ("x", "y", "z"):
+        if name in SPRING_FORCE_NAMES:
+            kinds.append("spring_force")
+        elif field in ("x", "y", "z"):
             kinds.append("position")
         elif field.startswith("r") and field[1:].isdigit():
             kinds.append("rotation")
@@ -98,6 +100,7 @@ def _fallback_bounds(config: AcpUmiftConfig) -> dict[str, tuple[float, float]]:
         "stiffness": (config.k_min_n_per_m, config.k_max_n_per_m),
         "width": (0.0, 0.11),  # WSG50 stroke (issue 3)
         "force": (0.0, 30.0),
+        "spring_force": (-25.0, 25.0),  # the admittance loop clips the spring force at 25 N (SPEC 4)
     }
 
 
@@ -160,7 +163,9 @@ def relative_action_bounds(
     action, state = action[order], state[order]
     with torch.no_grad():
         world_T_current = pose9_to_matrix(torch.as_tensor(state[anchor, :9], dtype=torch.float64))
-        model = dataset_action_to_model(torch.as_tensor(action[chunk], dtype=torch.float64), world_T_current, config.variant)
+        model = dataset_action_to_model(
+            torch.as_tensor(action[chunk], dtype=torch.float64), world_T_current, config.variant, config.virtual_target_encoding
+        )
     flat = model.reshape(-1, model.shape[-1]).numpy()
     return flat.min(axis=0), flat.max(axis=0)
 
@@ -384,7 +389,9 @@ class AcpUmiftModel(nn.Module):
     def compute_loss(self, batch: dict[str, Tensor]) -> Tensor:
         global_cond, world_T_current = self._conditioning(batch)
         with torch.autocast(device_type=global_cond.device.type, enabled=False):
-            relative = dataset_action_to_model(batch[ACTION].float(), world_T_current, self.config.variant)
+            relative = dataset_action_to_model(
+                batch[ACTION].float(), world_T_current, self.config.variant, self.config.virtual_target_encoding
+            )
             target = self.action_normalizer.normalize(relative)
         noise = torch.randn_like(target)
         timesteps = torch.randint(0, self.config.num_train_timesteps, (target.shape[0],), device=target.device).long()
@@ -439,6 +446,7 @@ class AcpUmiftModel(nn.Module):
                 self.config.variant,
                 self.config.stiff_n_per_m,
                 (self.config.k_min_n_per_m, self.config.k_max_n_per_m),
+                self.config.virtual_target_encoding,
             )
 
 

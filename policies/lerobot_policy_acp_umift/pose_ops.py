@@ -55,8 +55,12 @@ def absolute_pose9(world_T_current: Tensor, current_pose9: Tensor) -> Tensor:
     return matrix_to_pose9(world_T_current[:, None] @ pose9_to_matrix(current_pose9))
 
 
-def dataset_action_to_model(action: Tensor, world_T_current: Tensor, variant: str) -> Tensor:
-    """Dataset actions (B, T, 21 or 10; absolute) to the variant's model space (relative poses)."""
+def dataset_action_to_model(action: Tensor, world_T_current: Tensor, variant: str, virtual_encoding: str = "pose") -> Tensor:
+    """Dataset actions (B, T, 21 or 10; absolute) to the variant's model space (relative poses).
+
+    ``virtual_encoding="spring_force"`` replaces the virtual target's relative position by the spring
+    force ``k * (p_virtual - p_reference)`` in the current TCP frame (``AcpUmiftConfig.virtual_target_encoding``).
+    """
     reference = relative_pose9(world_T_current, action[..., 0:9])
     if action.shape[-1] == F.POSITION_ACTION_DIM:
         if variant != "dp":
@@ -66,21 +70,37 @@ def dataset_action_to_model(action: Tensor, world_T_current: Tensor, variant: st
     width, force = action[..., s["gripper_width_m"]], action[..., s["grasp_force_n"]]
     if variant == "acp":
         virtual = relative_pose9(world_T_current, action[..., s["virtual_pose9"]])
-        return torch.cat([reference, virtual, action[..., s["stiffness"]], width, force], dim=-1)
+        stiffness = action[..., s["stiffness"]]
+        if virtual_encoding == "spring_force":
+            virtual = torch.cat([stiffness * (virtual[..., :3] - reference[..., :3]), virtual[..., 3:]], dim=-1)
+        return torch.cat([reference, virtual, stiffness, width, force], dim=-1)
     if variant == "dp_force":
         return torch.cat([reference, width, force], dim=-1)
     return torch.cat([reference, width], dim=-1)
 
 
 def model_action_to_absolute(
-    model_action: Tensor, world_T_current: Tensor, variant: str, stiff_n_per_m: float, k_range: tuple[float, float]
+    model_action: Tensor,
+    world_T_current: Tensor,
+    variant: str,
+    stiff_n_per_m: float,
+    k_range: tuple[float, float],
+    virtual_encoding: str = "pose",
 ) -> Tensor:
-    """The variant's model-space actions (B, T, D) to the 21-D absolute action the env and robot execute."""
+    """The variant's model-space actions (B, T, D) to the 21-D absolute action the env and robot execute.
+
+    The stiffness is clamped to ``k_range`` first; a ``spring_force`` virtual target is decoded with
+    the clamped value, so the commanded spring force is the predicted one.
+    """
     reference = absolute_pose9(world_T_current, model_action[..., 0:9])
     shape = model_action.shape[:-1] + (1,)
     if variant == "acp":
-        virtual = absolute_pose9(world_T_current, model_action[..., 9:18])
         stiffness = model_action[..., 18:19].clamp(*k_range)
+        virtual_relative = model_action[..., 9:18]
+        if virtual_encoding == "spring_force":
+            position = model_action[..., 0:3] + virtual_relative[..., :3] / stiffness
+            virtual_relative = torch.cat([position, virtual_relative[..., 3:]], dim=-1)
+        virtual = absolute_pose9(world_T_current, virtual_relative)
         width, force = model_action[..., 19:20], model_action[..., 20:21]
     else:
         # No compliance: the virtual target is the reference, tracked with the stiff value.

@@ -69,9 +69,10 @@ def test_loss_decreases_on_a_fixed_batch(prediction_type):
     assert np.mean(losses[-5:]) < np.mean(losses[:5])
 
 
-def test_sample_prediction_denoises_to_the_fitted_chunk():
+@pytest.mark.parametrize("encoding", ["pose", "spring_force"])
+def test_sample_prediction_denoises_to_the_fitted_chunk(encoding):
     """With the clean chunk as target, a policy fitted to one batch generates that batch's executed actions."""
-    policy = _policy(prediction_type="sample", use_ema=False)
+    policy = _policy(prediction_type="sample", use_ema=False, virtual_target_encoding=encoding)
     batch = make_batch(batch_size=2)
     optimizer = torch.optim.Adam([p for g in policy.get_optim_params() for p in g["params"]], lr=2e-3)
     policy.train()
@@ -90,6 +91,16 @@ def test_sample_prediction_denoises_to_the_fitted_chunk():
     error_m = (generated[..., :3] - truth[..., :3]).norm(dim=-1).mean()
     spread_m = (truth[..., :3] - truth[..., :3].mean(dim=(0, 1))).norm(dim=-1).mean()
     assert error_m < 0.5 * spread_m, (float(error_m), float(spread_m))
+    if encoding == "spring_force":
+        # The commanded spring force k * (virtual - reference) is fitted too. (Under "pose" it is not:
+        # millimetres of error in each of the two positions times k up to 3000 N/m gave 116 N of
+        # error against a 17 N spread on this batch.)
+        def spring_n(a):
+            return a[..., 18:19] * (a[..., 9:12] - a[..., 0:3])
+
+        force_error = (spring_n(generated) - spring_n(truth)).norm(dim=-1).mean()
+        force_spread = (spring_n(truth) - spring_n(truth).mean(dim=(0, 1))).norm(dim=-1).mean()
+        assert force_error < 0.5 * force_spread, (float(force_error), float(force_spread))
 
 
 def test_select_action_shape_and_action_queue():
@@ -181,10 +192,11 @@ def test_baselines_emit_a_valid_stiff_21d_action(variant, action_dim):
         assert F.WRENCH_WINDOW_KEY not in policy._queues
 
 
-def test_save_load_round_trip_gives_identical_actions(tmp_path):
+@pytest.mark.parametrize("encoding", ["pose", "spring_force"])
+def test_save_load_round_trip_gives_identical_actions(tmp_path, encoding):
     from lerobot_policy_acp_umift import AcpUmiftPolicy, make_acp_umift_pre_post_processors
 
-    policy = _policy()
+    policy = _policy(virtual_target_encoding=encoding)
     policy.set_action_bounds(np.linspace(-1, 0, 21), np.linspace(0.5, 3000, 21))
     policy.eval()
     stats = {F.WRENCH_WINDOW_KEY: {"mean": np.full(12, 0.5), "std": np.full(12, 2.0)}}
@@ -194,6 +206,7 @@ def test_save_load_round_trip_gives_identical_actions(tmp_path):
     post.save_pretrained(tmp_path)
     loaded = AcpUmiftPolicy.from_pretrained(tmp_path)
     loaded.eval()
+    assert loaded.config.virtual_target_encoding == encoding
     from lerobot.processor import PolicyProcessorPipeline
     from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
 
@@ -282,7 +295,8 @@ def test_mismatched_features_fail_at_construction():
      ({"n_action_steps": 30}, "n_action_steps"), ({"num_inference_steps": 0}, "num_inference_steps"),
      ({"action_lead_steps": -1}, "action_lead_steps"), ({"n_action_steps": 19}, "action_lead_steps"),
      ({"drop_n_last_frames": -1}, "drop_n_last_frames"), ({"vision_pool": "max"}, "vision_pool"),
-     ({"spatial_softmax_keypoints": 0}, "spatial_softmax_keypoints"), ({"optimizer_backbone_lr": 0.0}, "optimizer_backbone_lr")],
+     ({"spatial_softmax_keypoints": 0}, "spatial_softmax_keypoints"), ({"optimizer_backbone_lr": 0.0}, "optimizer_backbone_lr"),
+     ({"virtual_target_encoding": "offset"}, "virtual_target_encoding")],
 )
 def test_bad_config_names_the_field(kwargs, field):
     from lerobot_policy_acp_umift import AcpUmiftConfig

@@ -140,6 +140,8 @@ def test_probe_policy_reports_fit_and_what_moves_the_actions(datasets, acp_check
     assert report.sensitivity_m[IMAGES] > 0 and report.sensitivity_m[WRENCH] > 0
     assert report.label_spread_m > 0 and np.isfinite(report.executed_position_error_m)
     assert report.stiffness_error_n_per_m is not None and 0 <= report.stiffness_error_n_per_m <= 2800
+    assert report.label_spring_force_n > 0 and np.isfinite(report.spring_force_error_n)
+    assert any("spring force" in line for line in report.lines())
     assert any("mm" in line for line in report.lines())
     # The same probe twice gives the same figures (fixed frames and noise).
     assert probe_policy(acp_checkpoint, "local/labelled", datasets / "labelled", samples=6) == report

@@ -42,16 +42,54 @@ def test_torch_pose9_matches_numpy_geometry():
     np.testing.assert_allclose(relative.numpy(), expected, atol=1e-10)
 
 
-def test_model_space_round_trip_is_the_identity_for_acp():
+@pytest.mark.parametrize("encoding", ["pose", "spring_force"])
+def test_model_space_round_trip_is_the_identity_for_acp(encoding):
     world_T_current = _random_transforms(4, seed=2)
     reference = matrix_to_pose9(_random_transforms(4 * 5, seed=3)).view(4, 5, 9)
     virtual = reference.clone()
     virtual[..., :3] += 0.01
     extra = torch.tensor([1500.0, 0.05, 7.0], dtype=torch.float64).expand(4, 5, 3)
     action = torch.cat([reference, virtual, extra], dim=-1)
-    model = dataset_action_to_model(action, world_T_current, "acp")
-    back = model_action_to_absolute(model, world_T_current, "acp", 3000.0, (200.0, 3000.0))
+    model = dataset_action_to_model(action, world_T_current, "acp", encoding)
+    back = model_action_to_absolute(model, world_T_current, "acp", 3000.0, (200.0, 3000.0), encoding)
     torch.testing.assert_close(back, action, atol=1e-10, rtol=0)
+
+
+def _contact_action(offset_z_m: float, stiffness: float) -> torch.Tensor:
+    """One ACP action at the origin, pointing down, its virtual target ``offset_z_m`` below the reference."""
+    reference = torch.tensor([0.0, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0, -1.0, 0.0], dtype=torch.float64)
+    virtual = reference.clone()
+    virtual[2] -= offset_z_m
+    return torch.cat([reference, virtual, torch.tensor([stiffness, 0.05, 10.0], dtype=torch.float64)])[None, None]
+
+
+def test_spring_force_encoding_is_the_force_the_controller_will_command():
+    """k * (virtual - reference) in the current TCP frame: 500 N/m x 2 cm along world -z = 10 N along tool +z."""
+    world_T_current = torch.eye(4, dtype=torch.float64)[None]
+    world_T_current[0, :3, :3] = torch.diag(torch.tensor([1.0, -1.0, -1.0], dtype=torch.float64))
+    world_T_current[0, 2, 3] = 0.12
+    model = dataset_action_to_model(_contact_action(0.02, 500.0), world_T_current, "acp", "spring_force")
+    torch.testing.assert_close(model[0, 0, 9:12], torch.tensor([0.0, 0.0, 10.0], dtype=torch.float64), atol=1e-9, rtol=0)
+    # The stiffness is clamped before decoding, so the commanded force stays the predicted one.
+    model[..., 18] = 50.0
+    decoded = model_action_to_absolute(model, world_T_current, "acp", 3000.0, (200.0, 3000.0), "spring_force")
+    force_n = float(decoded[0, 0, 18] * (decoded[0, 0, 2] - decoded[0, 0, 11]))
+    assert decoded[0, 0, 18] == 200.0 and force_n == pytest.approx(10.0)
+
+
+def test_the_mean_of_two_contact_modes_asks_for_a_labelled_force_only_under_spring_force():
+    """Before contact (k_max, no offset) and pressing (k_min, 10 N): the midpoint of the two chunks, where
+    a denoiser that regresses to the mean lands, is a 5 N press under spring_force and a 41 N one under pose."""
+    world_T_current = torch.eye(4, dtype=torch.float64)[None]
+    free, pressing = _contact_action(0.0, 3000.0), _contact_action(10.0 / 200.0, 200.0)
+    forces = {}
+    for encoding in ("pose", "spring_force"):
+        modes = [dataset_action_to_model(a, world_T_current, "acp", encoding) for a in (free, pressing)]
+        midpoint = 0.5 * (modes[0] + modes[1])
+        decoded = model_action_to_absolute(midpoint, world_T_current, "acp", 3000.0, (200.0, 3000.0), encoding)
+        forces[encoding] = float(decoded[0, 0, 18] * (decoded[0, 0, 2] - decoded[0, 0, 11]))
+    assert forces["spring_force"] == pytest.approx(5.0)
+    assert forces["pose"] == pytest.approx(1600.0 * 0.025) and forces["pose"] > 10.0
 
 
 def test_relative_action_bounds_cover_every_training_chunk():
