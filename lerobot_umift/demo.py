@@ -41,6 +41,12 @@ CPU_POLICY_FLAGS = {
     # Denoising to the clean chunk instead of the noise: on 2 cores it learns in a few hundred steps
     # what epsilon prediction (the paper's) had not after thousands (examples/reproduce_sim.sh).
     "prediction_type": "sample",
+    # The head predicts the spring force k x (virtual - reference), not the virtual target's position:
+    # with the pose, 60 wiping demos and 6000 steps, every rollout asked for 85-125 N at the lift
+    # (k ~1500 N/m times a 6 cm offset; the labels never exceed 11 N) and tripped a CoinFT limit there.
+    # The same run with the force encoding: 0.26 N of spring-force error on its training frames
+    # against 11 N, and rollouts that carry the eraser and wipe (docs/results.md, run C).
+    "virtual_target_encoding": "spring_force",
 }
 
 
