@@ -17,7 +17,7 @@ The full-rate ``observation.wrench_block`` is left out of the labelled copy unle
 ``observation.*`` feature at every observation step of every sample, and its row formatting pays
 for every column on each fetch. The 72 x 13 block, which no policy reads, doubled the loader's
 cost (29 -> 16 ms a sample on 2837 wiping frames). The source dataset keeps the block, so
-nothing recorded is lost: ``umift plot`` reads it there.
+nothing recorded is lost: ``umift plot-episode`` reads it there.
 """
 
 from __future__ import annotations
