@@ -12,11 +12,10 @@ every sample. Prints ms a sample for both layouts and their ratio.
 from __future__ import annotations
 
 import argparse
-import os
 import random
-import tempfile
 import time
-from pathlib import Path
+
+from offline_workdir import offline_workdir  # benchmarks/ is the script's folder
 
 
 def main() -> None:
@@ -27,9 +26,7 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=200, help="random samples timed per layout")
     args = parser.parse_args()
 
-    os.environ.setdefault("HF_HUB_OFFLINE", "1")
-    workdir = Path(tempfile.mkdtemp(prefix="umift-bench-loader-"))
-    os.environ.setdefault("HF_LEROBOT_HOME", str(workdir / "hf"))
+    workdir = offline_workdir("loader")
 
     from lerobot.datasets.factory import resolve_delta_timestamps
     from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata

@@ -12,12 +12,11 @@ it to the dataset. A sample is dropped if it is in no frame's block.
 from __future__ import annotations
 
 import argparse
-import os
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
+
+from offline_workdir import offline_workdir  # benchmarks/ is the script's folder
 
 
 def main() -> None:
@@ -28,9 +27,7 @@ def main() -> None:
     parser.add_argument("--image-writer-threads", type=int, default=2, help="LeRobot image writer threads")
     args = parser.parse_args()
 
-    os.environ.setdefault("HF_HUB_OFFLINE", "1")
-    workdir = Path(tempfile.mkdtemp(prefix="umift-bench-recorder-"))
-    os.environ.setdefault("HF_LEROBOT_HOME", str(workdir / "hf"))
+    workdir = offline_workdir("recorder")
 
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.utils.feature_utils import build_dataset_frame
