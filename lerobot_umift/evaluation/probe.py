@@ -84,6 +84,7 @@ def probe_policy(checkpoint: str | Path, repo_id: str, root: str | Path, samples
     """Measure the fit and input sensitivity of ``checkpoint`` on frames of the dataset at ``root``."""
     import torch
     from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
+    from lerobot_policy_acp_umift.pose_ops import spring_force_n
 
     from lerobot_umift.evaluation.rollout import load_policy
 
@@ -138,9 +139,6 @@ def probe_policy(checkpoint: str | Path, repo_id: str, root: str | Path, samples
             for name, swapped in swaps.items()
         }
 
-    def spring_n(action):
-        return action[..., 18:19] * (action[..., 9:12] - action[..., 0:3])
-
     acp = config.variant == "acp"
     # The spread compares motions, not places: each label chunk relative to its own current position.
     current = batch["observation.state"][:, -1:, :3].float()
@@ -151,8 +149,8 @@ def probe_policy(checkpoint: str | Path, repo_id: str, root: str | Path, samples
         executed_position_error_m=distance(predicted, label),
         label_spread_m=distance(motion[permutation], motion),
         stiffness_error_n_per_m=float((predicted[..., 18] - label[..., 18]).abs().mean()) if acp else None,
-        spring_force_error_n=float((spring_n(predicted) - spring_n(label)).norm(dim=-1).mean()) if acp else None,
-        label_spring_force_n=float(spring_n(label).norm(dim=-1).mean()) if acp else None,
+        spring_force_error_n=float((spring_force_n(predicted) - spring_force_n(label)).norm(dim=-1).mean()) if acp else None,
+        label_spring_force_n=float(spring_force_n(label).norm(dim=-1).mean()) if acp else None,
         # only dp may train on the 10-D position action; the shape check above holds the rest to 21-D
         grasp_force_error_n=float((predicted[..., 20] - label[..., 20]).abs().mean()) if config.variant != "dp" else None,
         sensitivity_m=sensitivity,

@@ -253,7 +253,7 @@ def label_dataset(
             f"dataset is missing ['{F.WRENCH_WINDOW_KEY}'] (and has no raw wrench block to rebuild it from): "
             f"{LABEL_COMMAND_HINT}"
         )
-    if not keep_wrench_block and F.WRENCH_BLOCK_KEY in source.meta.features and F.WRENCH_BLOCK_KEY not in remove:
+    if not keep_wrench_block and F.WRENCH_BLOCK_KEY in source.meta.features:  # a contract-layout source
         remove.append(F.WRENCH_BLOCK_KEY)
 
     scratch = Path(tempfile.mkdtemp(prefix="umift-label-", dir=output_root.parent if output_root.parent.exists() else None))

@@ -272,7 +272,9 @@ class AcpUmiftConfig(PreTrainedConfig):
         """Names of the action dimensions the diffusion head predicts for this variant."""
         if self.variant == "acp":
             if self.virtual_target_encoding == "spring_force":
-                return F.REFERENCE_POSE_NAMES + SPRING_FORCE_NAMES + F.ACP_ACTION_NAMES[12:]
+                # the virtual target's position becomes the spring force; its rotation rows stay
+                tail = (F.STIFFNESS_NAME, F.ACTION_WIDTH_NAME, F.GRASP_FORCE_NAME)
+                return F.REFERENCE_POSE_NAMES + SPRING_FORCE_NAMES + F.VIRTUAL_POSE_NAMES[3:] + tail
             return F.ACP_ACTION_NAMES
         if self.variant == "dp_force":
             return F.REFERENCE_POSE_NAMES + (F.ACTION_WIDTH_NAME, F.GRASP_FORCE_NAME)

@@ -55,6 +55,14 @@ def absolute_pose9(world_T_current: Tensor, current_pose9: Tensor) -> Tensor:
     return matrix_to_pose9(world_T_current[:, None] @ pose9_to_matrix(current_pose9))
 
 
+def spring_force_n(action: Tensor) -> Tensor:
+    """The spring force ``k * (p_virtual - p_reference)`` (..., 3) of 21-D ACP actions (..., 21), in
+    their frame: what the admittance loop pushes with when the reference is held (SPEC 4/5)."""
+    s = F.ACP_ACTION_SLICES
+    reference, virtual = action[..., s["reference_pose9"]], action[..., s["virtual_pose9"]]
+    return action[..., s["stiffness"]] * (virtual[..., :3] - reference[..., :3])
+
+
 def dataset_action_to_model(action: Tensor, world_T_current: Tensor, variant: str, virtual_encoding: str = "pose") -> Tensor:
     """Dataset actions (B, T, 21 or 10; absolute) to the variant's model space (relative poses).
 

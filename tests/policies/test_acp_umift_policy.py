@@ -92,14 +92,14 @@ def test_sample_prediction_denoises_to_the_fitted_chunk(encoding):
     spread_m = (truth[..., :3] - truth[..., :3].mean(dim=(0, 1))).norm(dim=-1).mean()
     assert error_m < 0.5 * spread_m, (float(error_m), float(spread_m))
     if encoding == "spring_force":
+        from lerobot_policy_acp_umift.pose_ops import spring_force_n
+
         # The commanded spring force k * (virtual - reference) is fitted too. (Under "pose" it is not:
         # millimetres of error in each of the two positions times k up to 3000 N/m gave 116 N of
         # error against a 17 N spread on this batch.)
-        def spring_n(a):
-            return a[..., 18:19] * (a[..., 9:12] - a[..., 0:3])
-
-        force_error = (spring_n(generated) - spring_n(truth)).norm(dim=-1).mean()
-        force_spread = (spring_n(truth) - spring_n(truth).mean(dim=(0, 1))).norm(dim=-1).mean()
+        force, true_force = spring_force_n(generated), spring_force_n(truth)
+        force_error = (force - true_force).norm(dim=-1).mean()
+        force_spread = (true_force - true_force.mean(dim=(0, 1))).norm(dim=-1).mean()
         assert force_error < 0.5 * force_spread, (float(force_error), float(force_spread))
 
 

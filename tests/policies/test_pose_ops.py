@@ -14,6 +14,7 @@ from lerobot_policy_acp_umift.pose_ops import (
     model_action_to_absolute,
     pose9_to_matrix,
     relative_pose9,
+    spring_force_n,
 )
 from lerobot_umift.geometry import matrix_to_pose9 as np_matrix_to_pose9
 from lerobot_umift.geometry import pose9_to_matrix as np_pose9_to_matrix
@@ -73,13 +74,13 @@ def test_spring_force_encoding_is_the_force_the_controller_will_command():
     # The stiffness is clamped before decoding, so the commanded force stays the predicted one.
     model[..., 18] = 50.0
     decoded = model_action_to_absolute(model, world_T_current, "acp", 3000.0, (200.0, 3000.0), "spring_force")
-    force_n = float(decoded[0, 0, 18] * (decoded[0, 0, 2] - decoded[0, 0, 11]))
-    assert decoded[0, 0, 18] == 200.0 and force_n == pytest.approx(10.0)
+    assert decoded[0, 0, 18] == 200.0
+    torch.testing.assert_close(spring_force_n(decoded)[0, 0], torch.tensor([0.0, 0.0, -10.0], dtype=torch.float64), atol=1e-9, rtol=0)
 
 
 def test_the_mean_of_two_contact_modes_asks_for_a_labelled_force_only_under_spring_force():
     """Before contact (k_max, no offset) and pressing (k_min, 10 N): the midpoint of the two chunks, where
-    a denoiser that regresses to the mean lands, is a 5 N press under spring_force and a 41 N one under pose."""
+    a denoiser that regresses to the mean lands, is a 5 N press under spring_force and a 40 N one under pose."""
     world_T_current = torch.eye(4, dtype=torch.float64)[None]
     free, pressing = _contact_action(0.0, 3000.0), _contact_action(10.0 / 200.0, 200.0)
     forces = {}
@@ -87,7 +88,7 @@ def test_the_mean_of_two_contact_modes_asks_for_a_labelled_force_only_under_spri
         modes = [dataset_action_to_model(a, world_T_current, "acp", encoding) for a in (free, pressing)]
         midpoint = 0.5 * (modes[0] + modes[1])
         decoded = model_action_to_absolute(midpoint, world_T_current, "acp", 3000.0, (200.0, 3000.0), encoding)
-        forces[encoding] = float(decoded[0, 0, 18] * (decoded[0, 0, 2] - decoded[0, 0, 11]))
+        forces[encoding] = float(-spring_force_n(decoded)[0, 0, 2])  # pressing down, world -z
     assert forces["spring_force"] == pytest.approx(5.0)
     assert forces["pose"] == pytest.approx(1600.0 * 0.025) and forces["pose"] > 10.0
 
