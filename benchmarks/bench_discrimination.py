@@ -1,4 +1,4 @@
-"""Skewering and bulb insertion: expert success per scenario and per scene, the discrimination rates, wall time.
+"""Skewering and bulb insertion: expert success per scenario and per scene; the discrimination rates of all three tasks; wall time.
 
 Prints only (never asserts). Run: ``.venv/bin/python benchmarks/bench_discrimination.py [--episodes 20]``.
 The discrimination rows are the same as ``umift sim-discrimination``.
@@ -14,7 +14,7 @@ import time
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import lerobot_umift.sim  # noqa: E402,F401 - selects MUJOCO_GL first
-from lerobot_umift.sim.discrimination import Rates, bulb_rates, skewer_rates  # noqa: E402
+from lerobot_umift.sim.discrimination import Rates, bulb_rates, skewer_rates, wipe_rates  # noqa: E402
 from lerobot_umift.sim.env import UmiftEnv  # noqa: E402
 from lerobot_umift.sim.experts import EXPERTS, run_episode  # noqa: E402
 from lerobot_umift.sim.tasks import TASKS  # noqa: E402
@@ -49,7 +49,7 @@ def main() -> None:
         rates, per_step = expert_rates(task, "normal", "wild_test", seeds)
         print(f"{rates.line()}   {1000 * per_step:.1f} ms/step")
     print("discrimination (normal):")
-    for rates in (*skewer_rates(seeds), *bulb_rates(seeds)):
+    for rates in (*skewer_rates(seeds), *bulb_rates(seeds), *wipe_rates(seeds)):
         print(rates.line())
 
 

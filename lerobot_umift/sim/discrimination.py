@@ -1,6 +1,6 @@
-"""``umift sim-discrimination``: do the skewering and bulb tasks fail the way the paper's baselines fail?
+"""``umift sim-discrimination``: do the three tasks fail the way the paper's baselines fail?
 
-Two checks, each against the expert on the same seeds (SPEC 7 failure modes):
+Three checks, each against the expert on the same seeds (SPEC 7 failure modes):
 
 - Skewering, grasp force removed: the expert's own closed-loop trajectory, but its grasp-force
   target replaced by 0, so the fingers hold the slice with the fixed position-only squeeze its
@@ -15,6 +15,11 @@ Two checks, each against the expert on the same seeds (SPEC 7 failure modes):
      moved by a few mm in height: once with the compliant ACP actions, once as the recorded TCP
      poses under stiff position control. This is the milder test (the spring and the fingertip
      compliance absorb part of the shift); its rates are printed beside the first.
+- Wiping, compliance removed: the expert's episode replayed open loop on the same seed with the
+  board moved by a few mm in height, once with the compliant ACP actions (the press is a spring
+  force, k x offset, which a few mm change by a few newtons), once as the recorded TCP poses under
+  stiff position control (they hold the felt under 2 mm into the board: a board that much lower is
+  not pressed at all, a higher one is pressed harder).
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from __future__ import annotations
 import argparse
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,7 +35,7 @@ import numpy as np
 from lerobot_umift.control.stiffness import K_MAX_N_PER_M
 from lerobot_umift.features import ACP_ACTION_SLICES
 
-HEIGHT_SHIFT_M = 0.003  # half range of the socket height change for the replays
+HEIGHT_SHIFT_M = 0.003  # half range of the socket / board height change for the replays
 
 
 @dataclass
@@ -81,11 +87,8 @@ def skewer_rates(seeds, scenario: str = "normal") -> tuple[Rates, Rates]:
     return expert_rates, weak_rates
 
 
-def _record_bulb_expert(env, seed: int) -> tuple[dict, list[np.ndarray], list[np.ndarray]]:
-    """Roll the expert; returns its final info, its actions and the measured TCP pose after each step."""
-    from lerobot_umift.sim.experts import BulbExpert
-
-    expert = BulbExpert(seed=seed)
+def record_expert(env, expert, seed: int) -> tuple[dict, list[np.ndarray], list[np.ndarray]]:
+    """Roll ``expert`` on ``seed``; returns its final info, its actions and the measured TCP pose after each step."""
     env.reset(seed=seed)
     expert.reset(env)
     actions, poses = [], []
@@ -100,16 +103,21 @@ def _record_bulb_expert(env, seed: int) -> tuple[dict, list[np.ndarray], list[np
     return info, actions, poses
 
 
-def _replay(env, seed: int, shift_m: float, actions: list[np.ndarray], hold_steps: int = 20) -> dict:
-    """Replay ``actions`` open loop on ``seed`` with the socket moved by ``shift_m``; holds the last action a while."""
+def replay(env, seed: int, actions: list[np.ndarray], move_world: Callable[[float], None], shift_m: float, hold_steps: int = 20) -> dict:
+    """Replay ``actions`` open loop on ``seed`` after ``move_world(shift_m)``; holds the last action a while."""
     env.reset(seed=seed)
-    env.task_impl.offset_socket_height(shift_m)
+    move_world(shift_m)
     info: dict = {}
     for action in actions + [actions[-1]] * hold_steps:
         _, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             break
     return info
+
+
+def _shift(seed: int, shift_m: float) -> float:
+    """The height change a replay of ``seed`` meets, uniform in +-``shift_m`` (its own stream, not the env's)."""
+    return float(np.random.default_rng(10_000 + seed).uniform(-shift_m, shift_m))
 
 
 def stiff_actions(actions: list[np.ndarray], poses: list[np.ndarray]) -> list[np.ndarray]:
@@ -137,19 +145,40 @@ def bulb_rates(seeds, scenario: str = "normal", shift_m: float = HEIGHT_SHIFT_M)
     stiff_loop_rates = Rates("same plan, stiff position control")
     compliant_rates = Rates(f"replay, compliant, socket +-{1000 * shift_m:.0f} mm")
     stiff_rates = Rates(f"replay, stiff position control, +-{1000 * shift_m:.0f} mm")
+    move_socket = env.task_impl.offset_socket_height
     for seed in seeds:
-        info, actions, poses = _record_bulb_expert(env, seed)
+        info, actions, poses = record_expert(env, BulbExpert(seed=seed), seed)
         expert_rates.add(info)
         stiff_loop_rates.add(run_episode(env, BulbExpert(BulbExpertConfig(stiff=True), seed=seed), seed=seed))
-        shift = float(np.random.default_rng(10_000 + seed).uniform(-shift_m, shift_m))
-        compliant_rates.add(_replay(env, seed, shift, actions))
-        stiff_rates.add(_replay(env, seed, shift, stiff_actions(actions, poses)))
+        shift = _shift(seed, shift_m)
+        compliant_rates.add(replay(env, seed, actions, move_socket, shift))
+        stiff_rates.add(replay(env, seed, stiff_actions(actions, poses), move_socket, shift))
     env.close()
     return expert_rates, stiff_loop_rates, compliant_rates, stiff_rates
 
 
+def wipe_rates(seeds, scenario: str = "normal", shift_m: float = HEIGHT_SHIFT_M) -> tuple[Rates, Rates, Rates]:
+    """(expert, compliant replay, stiff replay) rates on WhiteboardWipe-v0; the replays meet a board moved by up to +-``shift_m``."""
+    from lerobot_umift.sim.env import UmiftEnv
+    from lerobot_umift.sim.experts import WipeExpert
+
+    env = UmiftEnv("WhiteboardWipe-v0", scenario=scenario, cameras=False)
+    expert_rates = Rates("expert (compliant press)")
+    compliant_rates = Rates(f"replay, compliant, board +-{1000 * shift_m:.0f} mm")
+    stiff_rates = Rates(f"replay, stiff position control, +-{1000 * shift_m:.0f} mm")
+    move_board = env.task_impl.offset_board_height
+    for seed in seeds:
+        info, actions, poses = record_expert(env, WipeExpert(seed=seed), seed)
+        expert_rates.add(info)
+        shift = _shift(seed, shift_m)
+        compliant_rates.add(replay(env, seed, actions, move_board, shift))
+        stiff_rates.add(replay(env, seed, stiff_actions(actions, poses), move_board, shift))
+    env.close()
+    return expert_rates, compliant_rates, stiff_rates
+
+
 def run(args: argparse.Namespace) -> int:
-    """Print the discrimination rates of both tasks."""
+    """Print the discrimination rates of the chosen tasks."""
     import logging
 
     import lerobot_umift.sim  # noqa: F401 - registers the envs
@@ -168,6 +197,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"BulbInsertion-v0 [{args.bulb_scenario}], {args.episodes} seeds from {args.seed}:")
         for rates in bulb_rates(seeds, args.bulb_scenario, args.shift_mm / 1000.0):
             print(rates.line())
+    if args.task in ("all", "WhiteboardWipe-v0"):
+        print(f"WhiteboardWipe-v0 [{args.wipe_scenario}], {args.episodes} seeds from {args.seed}:")
+        for rates in wipe_rates(seeds, args.wipe_scenario, args.shift_mm / 1000.0):
+            print(rates.line())
     print(f"({time.perf_counter() - start:.1f} s)")
     return 0
 
@@ -175,13 +208,14 @@ def run(args: argparse.Namespace) -> int:
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``umift sim-discrimination``."""
     parser = subparsers.add_parser(
-        "sim-discrimination", help="expert vs position-only grasp (skewering) and vs stiff control (bulb): success rates side by side"
+        "sim-discrimination", help="expert vs position-only grasp (skewering) and vs stiff control (bulb, wiping): success rates side by side"
     )
-    parser.add_argument("--task", default="all", choices=("all", "SkewerZucchini-v0", "BulbInsertion-v0"), help="which check to run")
+    parser.add_argument("--task", default="all", choices=("all", "SkewerZucchini-v0", "BulbInsertion-v0", "WhiteboardWipe-v0"), help="which check to run")
     parser.add_argument("--episodes", type=int, default=20, help="seeds per condition")
     parser.add_argument("--seed", type=int, default=0, help="first seed")
     parser.add_argument("--skewer-scenario", default="normal", help="SkewerZucchini-v0 scenario")
     parser.add_argument("--bulb-scenario", default="normal", help="BulbInsertion-v0 scenario")
-    parser.add_argument("--shift-mm", type=float, default=1000 * HEIGHT_SHIFT_M, help="socket height change of the bulb replays (+- mm)")
+    parser.add_argument("--wipe-scenario", default="normal", help="WhiteboardWipe-v0 scenario")
+    parser.add_argument("--shift-mm", type=float, default=1000 * HEIGHT_SHIFT_M, help="socket / board height change of the bulb and wiping replays (+- mm)")
     parser.add_argument("--verbose", action="store_true", help="also log every safety stop as it happens")
     parser.set_defaults(func=run)

@@ -125,6 +125,29 @@ def test_weak_grasp_slips_firm_grasp_holds(wipe_env):
     assert firm["eraser_slip_m"] < 0.005 and firm["is_success"]
 
 
+def test_offset_board_height_moves_the_board_and_its_surface(wipe_env):
+    wipe_env.reset(seed=0)
+    task = wipe_env.task_impl
+    body_z, surface_z = float(wipe_env.sim.data.xpos[task.board_body][2]), task.board_surface_z
+    task.offset_board_height(-0.003)
+    assert float(wipe_env.sim.data.xpos[task.board_body][2]) == pytest.approx(body_z - 0.003, abs=1e-9)
+    assert task.board_surface_z == pytest.approx(surface_z - 0.003, abs=1e-12)
+    assert task.privileged_state(wipe_env.sim)["board_surface_z_m"] == pytest.approx(surface_z - 0.003, abs=1e-12)
+
+
+def test_a_board_3_mm_lower_loses_the_stiff_replay_its_press_not_the_compliant_one(wipe_env):
+    """SPEC 7's wiping failure of position control: the recorded poses, stiff, press the air over a lowered board."""
+    from lerobot_umift.sim.discrimination import record_expert, replay, stiff_actions
+
+    info, actions, poses = record_expert(wipe_env, WipeExpert(seed=0), seed=0)
+    assert info["is_success"]
+    move = wipe_env.task_impl.offset_board_height
+    stiff = replay(wipe_env, 0, stiff_actions(actions, poses), move, -0.003)
+    assert not stiff["is_success"] and wipe_env.task_impl.max_press_force_n < ERASE_THRESHOLD_N
+    compliant = replay(wipe_env, 0, actions, move, -0.003)
+    assert compliant["is_success"] and wipe_env.task_impl.max_press_force_n > 2 * ERASE_THRESHOLD_N
+
+
 def test_same_seed_same_episode_different_seed_different_episode(wipe_env):
     def rollout(seed):
         obs, _ = wipe_env.reset(seed=seed)

@@ -260,6 +260,12 @@ class WhiteboardWipeTask(Task):
         self.wipe_count = 0
         self._texture_version += 1
 
+    def offset_board_height(self, dz_m: float) -> None:
+        """Move the board by ``dz_m`` after a reset: the few-mm change a replayed press meets (the eraser stays put)."""
+        self.sim.model.body_pos[self.board_body][2] += dz_m
+        self.board_surface_z += dz_m
+        self.sim.forward()
+
     # ---- physics-rate observation ----
     def felt_board_force_n(self) -> float:
         """Total normal force between the felt and the board now."""
