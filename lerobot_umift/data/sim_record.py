@@ -21,10 +21,14 @@ import argparse
 import functools
 import logging
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from lerobot_umift.recording.session import RawSession
+
+if TYPE_CHECKING:
+    from lerobot_umift.sim.experts.noise import ExecutionNoiseConfig
 
 logger = logging.getLogger(__name__)
 
@@ -127,18 +131,23 @@ def sim_record(
     max_attempts_per_episode: int = 5,
     progress: bool = True,
     tail_steps: int = DEFAULT_TAIL_STEPS,
+    execution_noise: ExecutionNoiseConfig | None = None,
 ):
     """Record ``episodes`` successful expert demonstrations; returns (ConversionSummary, SimRecordReport).
 
     ``scene`` is one scene name, a list of them, or ``wild`` (the 15 in-the-wild training scenes):
     with several, the episodes are split into equal consecutive blocks, one scene per block.
     ``tail_steps``: steps recorded after the first success (see the module docstring).
+    ``execution_noise``: a slow random offset on the expert's commanded positions
+    (:mod:`lerobot_umift.sim.experts.noise`), so the demonstrations show states off the expert's path
+    and the way back; off by default.
     """
     import gymnasium as gym
 
     import lerobot_umift.sim  # noqa: F401 - registers the envs
     from lerobot_umift.data.converter import ConvertConfig, write_episodes
     from lerobot_umift.sim.experts import EXPERTS
+    from lerobot_umift.sim.experts.noise import NoisyExpert
     from lerobot_umift.sim.tasks.base import UnknownNameError, task_class
 
     task_class(task)
@@ -159,6 +168,8 @@ def sim_record(
 
     env = env_for(0)
     expert = EXPERTS[task](seed=seed)
+    if execution_noise is not None and execution_noise.enabled:
+        expert = NoisyExpert(expert, execution_noise, seed=seed)
     report = SimRecordReport()
     next_seed = [seed]
 
@@ -214,10 +225,13 @@ def episode_scenes(scene: str | list[str] | None, episodes: int) -> list[str | N
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``umift sim-record``."""
+    from lerobot_umift.sim.experts.noise import ExecutionNoiseConfig
+
     summary, report = sim_record(
         args.task, args.scenario, args.episodes, args.repo_id, args.root, args.image_size, args.seed,
         args.scene.split(",") if args.scene and "," in args.scene else args.scene,
         tail_steps=args.tail_steps,
+        execution_noise=ExecutionNoiseConfig(sigma_m=args.execution_noise_mm / 1000.0, tau_s=args.execution_noise_tau_s),
     )
     for line in summary.lines():
         print(line)
@@ -250,5 +264,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--tail-steps", type=int, default=DEFAULT_TAIL_STEPS, help="steps the expert goes on after the first success (default 1 s)"
     )
+    parser.add_argument(
+        "--execution-noise-mm",
+        type=float,
+        default=0.0,
+        help="std of a slow random offset added to the expert's commanded positions (DART-style demonstrations "
+        "that leave the expert's path and come back); default 0, off",
+    )
+    parser.add_argument("--execution-noise-tau-s", type=float, default=0.5, help="correlation time of that offset (s)")
     parser.add_argument("--push-to-hub", action="store_true", help="push the dataset to the Hugging Face Hub afterwards")
     parser.set_defaults(func=run)
