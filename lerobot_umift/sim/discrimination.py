@@ -132,6 +132,24 @@ def stiff_actions(actions: list[np.ndarray], poses: list[np.ndarray]) -> list[np
     return out
 
 
+def shifted_replay_rates(
+    env, make_expert: Callable[[int], object], seeds, move_world: Callable[[float], None], surface: str, expert_label: str,
+    shift_m: float,
+) -> tuple[Rates, Rates, Rates]:
+    """(expert, compliant replay, stiff replay) rates: each seed's expert episode, then replayed open loop twice after
+    ``move_world`` moved the contact ``surface`` by up to +-``shift_m`` (the same change for both replays)."""
+    expert_rates = Rates(expert_label)
+    compliant_rates = Rates(f"replay, compliant, {surface} +-{1000 * shift_m:.0f} mm")
+    stiff_rates = Rates(f"replay, stiff position control, +-{1000 * shift_m:.0f} mm")
+    for seed in seeds:
+        info, actions, poses = record_expert(env, make_expert(seed), seed)
+        expert_rates.add(info)
+        shift = _shift(seed, shift_m)
+        compliant_rates.add(replay(env, seed, actions, move_world, shift))
+        stiff_rates.add(replay(env, seed, stiff_actions(actions, poses), move_world, shift))
+    return expert_rates, compliant_rates, stiff_rates
+
+
 def bulb_rates(seeds, scenario: str = "normal", shift_m: float = HEIGHT_SHIFT_M) -> tuple[Rates, Rates, Rates, Rates]:
     """(expert, stiff closed loop, compliant replay, stiff replay) rates on BulbInsertion-v0.
 
@@ -140,19 +158,15 @@ def bulb_rates(seeds, scenario: str = "normal", shift_m: float = HEIGHT_SHIFT_M)
     from lerobot_umift.sim.env import UmiftEnv
     from lerobot_umift.sim.experts import BulbExpert, BulbExpertConfig, run_episode
 
+    seeds = list(seeds)  # walked twice
     env = UmiftEnv("BulbInsertion-v0", scenario=scenario, cameras=False)
-    expert_rates = Rates("expert (compliant, haptic search)")
     stiff_loop_rates = Rates("same plan, stiff position control")
-    compliant_rates = Rates(f"replay, compliant, socket +-{1000 * shift_m:.0f} mm")
-    stiff_rates = Rates(f"replay, stiff position control, +-{1000 * shift_m:.0f} mm")
-    move_socket = env.task_impl.offset_socket_height
     for seed in seeds:
-        info, actions, poses = record_expert(env, BulbExpert(seed=seed), seed)
-        expert_rates.add(info)
         stiff_loop_rates.add(run_episode(env, BulbExpert(BulbExpertConfig(stiff=True), seed=seed), seed=seed))
-        shift = _shift(seed, shift_m)
-        compliant_rates.add(replay(env, seed, actions, move_socket, shift))
-        stiff_rates.add(replay(env, seed, stiff_actions(actions, poses), move_socket, shift))
+    expert_rates, compliant_rates, stiff_rates = shifted_replay_rates(
+        env, lambda seed: BulbExpert(seed=seed), seeds, env.task_impl.offset_socket_height, "socket",
+        "expert (compliant, haptic search)", shift_m,
+    )
     env.close()
     return expert_rates, stiff_loop_rates, compliant_rates, stiff_rates
 
@@ -163,18 +177,11 @@ def wipe_rates(seeds, scenario: str = "normal", shift_m: float = HEIGHT_SHIFT_M)
     from lerobot_umift.sim.experts import WipeExpert
 
     env = UmiftEnv("WhiteboardWipe-v0", scenario=scenario, cameras=False)
-    expert_rates = Rates("expert (compliant press)")
-    compliant_rates = Rates(f"replay, compliant, board +-{1000 * shift_m:.0f} mm")
-    stiff_rates = Rates(f"replay, stiff position control, +-{1000 * shift_m:.0f} mm")
-    move_board = env.task_impl.offset_board_height
-    for seed in seeds:
-        info, actions, poses = record_expert(env, WipeExpert(seed=seed), seed)
-        expert_rates.add(info)
-        shift = _shift(seed, shift_m)
-        compliant_rates.add(replay(env, seed, actions, move_board, shift))
-        stiff_rates.add(replay(env, seed, stiff_actions(actions, poses), move_board, shift))
+    rates = shifted_replay_rates(
+        env, lambda seed: WipeExpert(seed=seed), seeds, env.task_impl.offset_board_height, "board", "expert (compliant press)", shift_m
+    )
     env.close()
-    return expert_rates, compliant_rates, stiff_rates
+    return rates
 
 
 def run(args: argparse.Namespace) -> int:
