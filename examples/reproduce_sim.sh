@@ -11,7 +11,8 @@
 # Scale knobs (environment variables): TASKS, EPISODES (demos per task; default the paper's counts),
 # WILD_EPISODES (diverse-scene skewering demos; default EPISODES), STEPS (training steps per policy),
 # BATCH, EVAL_EPISODES (per scenario, >= 5), JOBS (evaluations run side by side), SEED, WORK, WILD (0 skips
-# the in-the-wild study), RESULTS (the markdown written, default docs/results.md).
+# the in-the-wild study), RESULTS (the markdown written, default docs/results.md), EXECUTION_NOISE_MM
+# (DART-style noise on the experts' commanded positions, `umift sim-record --execution-noise-mm`; default 0).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=.venv/bin
@@ -22,6 +23,7 @@ JOBS=${JOBS:-2}
 SEED=${SEED:-0}
 WILD=${WILD:-1}
 RESULTS=${RESULTS:-docs/results.md}
+EXECUTION_NOISE_MM=${EXECUTION_NOISE_MM:-0}
 if $BIN/python -c 'import torch, sys; sys.exit(0 if torch.cuda.is_available() else 1)'; then
   DEVICE=cuda; STEPS=${STEPS:-60000}; BATCH=${BATCH:-128}; WORKERS=8; POLICY_SIZE=()
 else
@@ -54,7 +56,8 @@ record_and_label() {  # TASK EPISODES NAME [SCENE]
   local task=$1 episodes=$2 name=$3 scene=${4:-}
   local raw=$WORK/data/$name/raw labelled=$WORK/data/$name/labelled
   [ -f "$raw/meta/info.json" ] || timed "record $name" $BIN/umift sim-record --task "$task" --episodes "$episodes" \
-      --seed "$SEED" --repo-id "local/${name}_raw" --root "$raw" ${scene:+--scene "$scene"}
+      --seed "$SEED" --repo-id "local/${name}_raw" --root "$raw" ${scene:+--scene "$scene"} \
+      --execution-noise-mm "$EXECUTION_NOISE_MM"
   [ -f "$labelled/meta/info.json" ] || timed "label $name" $BIN/umift label "local/${name}_raw" --root "$raw" \
       --output-repo-id "local/${name}" --output-root "$labelled"
 }

@@ -24,6 +24,7 @@ SUBCOMMANDS: tuple[tuple[str, str, str], ...] = (
     ("plot-episode", "lerobot_umift.data.plot", "plot an episode's finger wrenches, grasp force, width and RGB thumbnails (PNG)"),
     ("probe-policy", "lerobot_umift.evaluation.probe", "fit and input sensitivity of an acp_umift checkpoint on its training frames"),
     ("report", "lerobot_umift.evaluation.report", "paper-layout tables, bar chart and force plots from lerobot-eval outputs"),
+    ("rollout", "lerobot_umift.evaluation.rollout", "roll a checkpoint in a sim task: how each episode ended, a force trace"),
     ("sim-discrimination", "lerobot_umift.sim.discrimination", "skewer/bulb expert vs position-only grasp and stiff control: rates side by side"),
     ("sim-expert", "lerobot_umift.sim.expert_cli", "roll the scripted expert on a simulated task, print its success rate, write an mp4"),
     ("sim-record", "lerobot_umift.data.sim_record", "record scripted-expert demonstrations in simulation as a LeRobotDataset"),

@@ -1,16 +1,27 @@
-"""Roll a trained policy in a sim task and keep what ``lerobot-eval`` does not: the forces over time.
+"""Roll a trained policy in a sim task and keep what ``lerobot-eval`` does not: forces and how episodes end.
 
 The policy sees exactly what ``lerobot-eval`` gives it (the dataset layout, via
 :func:`lerobot_umift.deploy.observation.policy_inputs`); each step the fused external contact
-force at the TCP and the grasp force are logged, for the report's force plots.
+force at the TCP and the grasp force are logged, for the report's force plots, and each episode's
+outcome is kept: success, a safety stop (with the limit that tripped), the task's own failure, or
+the step limit. ``umift rollout`` prints them episode by episode.
 """
 
 from __future__ import annotations
 
+import argparse
+from collections import Counter
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+SUCCESS = "success"
+SAFETY_STOP = "safety_stop"
+STEP_LIMIT = "step_limit"
+ENDED_WITHOUT_SUCCESS = "failed"  # the task ended the episode without naming a failure
 
 
 @dataclass
@@ -22,20 +33,41 @@ class ForceTrace:
     grasp_force_n: np.ndarray
     is_success: bool
     steps: int
+    outcome: str = ""  # see :func:`episode_outcome`; empty in a trace saved before outcomes were kept
+    detail: str = ""  # the safety event's description for a safety stop
+    seed: int | None = None
 
     def save(self, path: str | Path) -> Path:
         """Write as .npz."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez(path, time_s=self.time_s, contact_force_n=self.contact_force_n, grasp_force_n=self.grasp_force_n,
-                 is_success=self.is_success, steps=self.steps)
+                 is_success=self.is_success, steps=self.steps, outcome=self.outcome, detail=self.detail)
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> ForceTrace:
         """Read a saved trace."""
         data = np.load(path)
-        return cls(data["time_s"], data["contact_force_n"], data["grasp_force_n"], bool(data["is_success"]), int(data["steps"]))
+        text = {key: str(data[key]) if key in data else "" for key in ("outcome", "detail")}
+        return cls(data["time_s"], data["contact_force_n"], data["grasp_force_n"], bool(data["is_success"]), int(data["steps"]),
+                   **text)
+
+
+def episode_outcome(info: Mapping[str, Any], ended: bool) -> str:
+    """How an episode of :class:`~lerobot_umift.sim.env.UmiftEnv` ended, from its last ``info``.
+
+    ``"success"``; ``"safety_stop"`` (a CoinFT or controller limit, ``info["safety_event"]`` says
+    which); the task's failure name (``"too_many_wipes"``, ``"eraser_fell_off_table"``,
+    ``"physics_unstable"``, ...); or ``"step_limit"`` when the episode ran out of steps without
+    ending (``ended`` False).
+    """
+    if info.get("is_success", False):
+        return SUCCESS
+    failure = str(info.get("failure") or "")
+    if failure:
+        return failure
+    return ENDED_WITHOUT_SUCCESS if ended else STEP_LIMIT
 
 
 def load_policy(path: str | Path, device: str = "cpu"):
@@ -56,6 +88,60 @@ def load_policy(path: str | Path, device: str = "cpu"):
     return policy, preprocessor, postprocessor
 
 
+def rollout_episodes(
+    policy_path: str | Path,
+    task: str = "WhiteboardWipe-v0",
+    scenario: str | None = None,
+    seeds: Iterable[int] = (0,),
+    image_size: int = 96,
+    device: str = "cpu",
+    max_steps: int | None = None,
+) -> Iterator[ForceTrace]:
+    """One episode of the policy per seed (policy and env loaded once), each with its forces and outcome.
+
+    The torch generator is seeded with the episode's seed, so a rerun samples the same actions;
+    ``lerobot-eval`` draws its own diffusion noise, so its successes on the same env seeds can differ.
+    """
+    import torch
+
+    from lerobot_umift.deploy.observation import policy_inputs
+    from lerobot_umift.sim.env import UmiftEnv
+
+    policy, preprocessor, postprocessor = load_policy(policy_path, device)
+    env = UmiftEnv(task, scenario=scenario, observation_height=image_size, observation_width=image_size)
+    geometry = env.loop_config.geometry
+    depth_unit = getattr(policy.config, "depth_unit", "mm")
+    limit = min(env.task_impl.max_episode_steps, max_steps or env.task_impl.max_episode_steps)
+    try:
+        for seed in seeds:
+            torch.manual_seed(seed)
+            observation, info = env.reset(seed=seed)
+            policy.reset()
+            times, contact, grasp = [], [], []
+            steps, ended = 0, False
+            for steps in range(1, limit + 1):
+                inputs = policy_inputs(observation["agent_pos"], observation["pixels"]["rgb"], observation["depth"] / 1000.0,
+                                       observation["wrench_window"], depth_unit)
+                batch = {key: torch.from_numpy(value).unsqueeze(0) for key, value in inputs.items()}
+                batch["task"] = [env.task_description]
+                with torch.inference_mode():
+                    action = postprocessor(policy.select_action(preprocessor(batch)))
+                observation, _, terminated, truncated, info = env.step(action.squeeze(0).cpu().numpy())
+                state = observation["agent_pos"]
+                wrench_tcp = geometry.wrench_tcp(state[10:16], state[16:22], state[9])
+                times.append(env.sim.time_s)
+                contact.append(float(np.linalg.norm(wrench_tcp[:3])))
+                grasp.append(float(geometry.grasp_force_n(state[10:16], state[16:22])))
+                if terminated or truncated:
+                    ended = True
+                    break
+            outcome = episode_outcome(info, ended)
+            yield ForceTrace(np.asarray(times), np.asarray(contact), np.asarray(grasp), bool(info.get("is_success", False)),
+                             steps, outcome, str(info.get("safety_event") or "") if outcome == SAFETY_STOP else "", seed)
+    finally:
+        env.close()
+
+
 def rollout_forces(
     policy_path: str | Path,
     task: str = "WhiteboardWipe-v0",
@@ -66,36 +152,51 @@ def rollout_forces(
     max_steps: int | None = None,
 ) -> ForceTrace:
     """One episode of the policy, with the forces logged each step."""
-    import torch
+    return next(iter(rollout_episodes(policy_path, task, scenario, [seed], image_size, device, max_steps)))
 
-    from lerobot_umift.deploy.observation import policy_inputs
-    from lerobot_umift.sim.env import UmiftEnv
 
-    policy, preprocessor, postprocessor = load_policy(policy_path, device)
-    env = UmiftEnv(task, scenario=scenario, observation_height=image_size, observation_width=image_size)
-    geometry = env.loop_config.geometry
-    depth_unit = getattr(policy.config, "depth_unit", "mm")
-    observation, info = env.reset(seed=seed)
-    policy.reset()
-    limit = min(env.task_impl.max_episode_steps, max_steps or env.task_impl.max_episode_steps)
-    times, contact, grasp = [], [], []
-    steps = 0
-    try:
-        for steps in range(1, limit + 1):
-            inputs = policy_inputs(observation["agent_pos"], observation["pixels"]["rgb"], observation["depth"] / 1000.0,
-                                   observation["wrench_window"], depth_unit)
-            batch = {key: torch.from_numpy(value).unsqueeze(0) for key, value in inputs.items()}
-            batch["task"] = [env.task_description]
-            with torch.inference_mode():
-                action = postprocessor(policy.select_action(preprocessor(batch)))
-            observation, _, terminated, truncated, info = env.step(action.squeeze(0).cpu().numpy())
-            state = observation["agent_pos"]
-            wrench_tcp = geometry.wrench_tcp(state[10:16], state[16:22], state[9])
-            times.append(env.sim.time_s)
-            contact.append(float(np.linalg.norm(wrench_tcp[:3])))
-            grasp.append(float(geometry.grasp_force_n(state[10:16], state[16:22])))
-            if terminated or truncated:
-                break
-    finally:
-        env.close()
-    return ForceTrace(np.asarray(times), np.asarray(contact), np.asarray(grasp), bool(info.get("is_success", False)), steps)
+def outcome_summary(traces: Iterable[ForceTrace]) -> str:
+    """``"4/10 success; safety_stop 2, too_many_wipes 1, ..."``: successes first, then the other outcomes by count."""
+    traces = list(traces)
+    counts = Counter(trace.outcome for trace in traces)
+    others = ", ".join(f"{name} {count}" for name, count in counts.most_common() if name != SUCCESS)
+    return f"{counts.get(SUCCESS, 0)}/{len(traces)} success" + (f"; {others}" if others else "")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``umift rollout``."""
+    if args.episodes < 1:
+        raise SystemExit(f"--episodes must be at least 1, got {args.episodes}")
+    if not (Path(args.checkpoint) / "config.json").is_file():
+        raise SystemExit(f"{args.checkpoint} is not a policy folder (no config.json): pass the pretrained_model folder "
+                         "lerobot-train wrote, e.g. outputs/train/checkpoints/last/pretrained_model")
+    seeds = range(args.seed, args.seed + args.episodes)
+    traces = []
+    for trace in rollout_episodes(args.checkpoint, args.task, args.scenario, seeds, args.image_size, args.device, args.max_steps):
+        traces.append(trace)
+        print(f"seed {trace.seed}: {trace.outcome} after {trace.steps} steps" + (f" ({trace.detail})" if trace.detail else ""),
+              flush=True)
+        if args.forces_out is not None and len(traces) == 1:
+            trace.save(Path(args.forces_out) / "forces.npz")
+    print(outcome_summary(traces))
+    if args.forces_out is not None:
+        print(f"force trace of seed {args.seed}: {Path(args.forces_out) / 'forces.npz'}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``umift rollout``."""
+    parser = subparsers.add_parser(
+        "rollout", help="roll a checkpoint in a sim task and print how each episode ended (success, safety stop, ...)"
+    )
+    parser.add_argument("checkpoint", help="a pretrained_model folder written by lerobot-train")
+    parser.add_argument("--task", default="WhiteboardWipe-v0", help="the sim task (as --env.task of lerobot-eval)")
+    parser.add_argument("--scenario", default="normal", help="a test scenario of the task (SPEC 7)")
+    parser.add_argument("--episodes", type=int, default=10, help="episodes, on env seeds SEED, SEED+1, ...")
+    parser.add_argument("--seed", type=int, default=1000, help="the first env seed (lerobot-eval's --seed gives the same scenes)")
+    parser.add_argument("--image-size", type=int, default=96, help="camera height and width the policy was trained on")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--max-steps", type=int, default=None, help="end an episode after this many policy steps")
+    parser.add_argument("--forces-out", default=None,
+                        help="folder for the first episode's forces.npz (an eval folder of umift report gets its force plot)")
+    parser.set_defaults(func=run)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import subprocess
@@ -11,26 +10,13 @@ from pathlib import Path
 
 import pytest
 
-IMAGE = 32
-
-
-def _tiny_policy_saver():
-    """The tiny acp_umift checkpoint writer of the wiping eval test (one definition of that policy)."""
-    path = Path(__file__).parents[1] / "envs" / "test_lerobot_eval.py"
-    spec = importlib.util.spec_from_file_location("umift_eval_policy_helper", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    assert module.IMAGE == IMAGE
-    return module.save_tiny_policy
-
 
 # one lerobot-eval run costs ~20 s on a CPU: the skewering one runs with the slow tests
 @pytest.mark.parametrize(
     ("task", "scene"), [pytest.param("SkewerZucchini-v0", "lab", marks=pytest.mark.slow), ("BulbInsertion-v0", "wild_test")]
 )
-def test_lerobot_eval_runs_on_the_new_tasks(tmp_path, hf_home, task, scene):
-    policy_dir = tmp_path / "policy"
-    _tiny_policy_saver()(policy_dir)
+def test_lerobot_eval_runs_on_the_new_tasks(tmp_path, hf_home, tiny_policy_dir, tiny_policy_image, task, scene):
+    policy_dir = tiny_policy_dir
     output = tmp_path / "eval"
     command = [
         str(Path(sys.executable).with_name("lerobot-eval")),
@@ -39,8 +25,8 @@ def test_lerobot_eval_runs_on_the_new_tasks(tmp_path, hf_home, task, scene):
         "--env.type=umift",
         f"--env.task={task}",
         f"--env.scene={scene}",
-        f"--env.observation_height={IMAGE}",
-        f"--env.observation_width={IMAGE}",
+        f"--env.observation_height={tiny_policy_image}",
+        f"--env.observation_width={tiny_policy_image}",
         "--env.episode_length=4",
         "--eval.n_episodes=1",
         "--eval.batch_size=1",
