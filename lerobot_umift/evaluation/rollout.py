@@ -170,6 +170,12 @@ def run(args: argparse.Namespace) -> int:
     if not (Path(args.checkpoint) / "config.json").is_file():
         raise SystemExit(f"{args.checkpoint} is not a policy folder (no config.json): pass the pretrained_model folder "
                          "lerobot-train wrote, e.g. outputs/train/checkpoints/last/pretrained_model")
+    from lerobot_umift.sim.tasks.base import UnknownNameError, task_class
+
+    try:
+        task_class(args.task)(args.scenario)  # the names are checked before the policy loads
+    except UnknownNameError as error:
+        raise SystemExit(f"{error} (--task, --scenario)") from None
     seeds = range(args.seed, args.seed + args.episodes)
     traces = []
     for trace in rollout_episodes(args.checkpoint, args.task, args.scenario, seeds, args.image_size, args.device, args.max_steps):

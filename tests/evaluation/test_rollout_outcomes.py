@@ -48,8 +48,13 @@ def test_cli_rolls_each_seed_and_writes_the_first_force_trace(tmp_path, hf_home,
     assert trace.time_s[1] > trace.time_s[0]
 
 
-def test_cli_refuses_a_folder_that_is_not_a_policy(tmp_path):
+def test_cli_refuses_a_folder_that_is_not_a_policy_and_unknown_names(tmp_path, tiny_policy_dir):
     from lerobot_umift.cli import main
+
+    with pytest.raises(SystemExit, match="unknown scenario 'nope' for WhiteboardWipe-v0; valid scenarios: normal"):
+        main(["rollout", str(tiny_policy_dir), "--scenario", "nope"])
+    with pytest.raises(SystemExit, match="unknown task 'Foo-v0'; valid tasks: BulbInsertion-v0"):
+        main(["rollout", str(tiny_policy_dir), "--task", "Foo-v0"])
 
     with pytest.raises(SystemExit, match="pretrained_model"):
         main(["rollout", str(tmp_path)])
