@@ -42,7 +42,8 @@ class ForceTrace:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez(path, time_s=self.time_s, contact_force_n=self.contact_force_n, grasp_force_n=self.grasp_force_n,
-                 is_success=self.is_success, steps=self.steps, outcome=self.outcome, detail=self.detail)
+                 is_success=self.is_success, steps=self.steps, outcome=self.outcome, detail=self.detail,
+                 **({} if self.seed is None else {"seed": self.seed}))
         return path
 
     @classmethod
@@ -50,8 +51,9 @@ class ForceTrace:
         """Read a saved trace."""
         data = np.load(path)
         text = {key: str(data[key]) if key in data else "" for key in ("outcome", "detail")}
+        seed = int(data["seed"]) if "seed" in data else None
         return cls(data["time_s"], data["contact_force_n"], data["grasp_force_n"], bool(data["is_success"]), int(data["steps"]),
-                   **text)
+                   **text, seed=seed)
 
 
 def episode_outcome(info: Mapping[str, Any], ended: bool) -> str:

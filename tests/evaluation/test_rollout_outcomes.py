@@ -44,7 +44,7 @@ def test_cli_rolls_each_seed_and_writes_the_first_force_trace(tmp_path, hf_home,
     # Two policy steps cannot wipe the board: both episodes run out of steps, each on its own seed.
     assert printed[:3] == ["seed 7: step_limit after 2 steps", "seed 8: step_limit after 2 steps", "0/2 success; step_limit 2"]
     trace = ForceTrace.load(out / "forces.npz")
-    assert trace.steps == 2 and trace.outcome == "step_limit" and len(trace.time_s) == 2
+    assert trace.steps == 2 and trace.outcome == "step_limit" and trace.seed == 7 and len(trace.time_s) == 2
     assert trace.time_s[1] > trace.time_s[0]
 
 
