@@ -11,17 +11,21 @@ from __future__ import annotations
 
 import argparse
 from collections import Counter
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-SUCCESS = "success"
-SAFETY_STOP = "safety_stop"
-STEP_LIMIT = "step_limit"
-ENDED_WITHOUT_SUCCESS = "failed"  # the task ended the episode without naming a failure
+from lerobot_umift.sim.outcome import (
+    ENDED_WITHOUT_SUCCESS,
+    SAFETY_STOP,
+    STEP_LIMIT,
+    SUCCESS,
+    episode_outcome,
+)
+
+__all__ = ["ENDED_WITHOUT_SUCCESS", "SAFETY_STOP", "STEP_LIMIT", "SUCCESS", "ForceTrace", "episode_outcome"]
 
 
 @dataclass
@@ -54,22 +58,6 @@ class ForceTrace:
         seed = int(data["seed"]) if "seed" in data else None
         return cls(data["time_s"], data["contact_force_n"], data["grasp_force_n"], bool(data["is_success"]), int(data["steps"]),
                    **text, seed=seed)
-
-
-def episode_outcome(info: Mapping[str, Any], ended: bool) -> str:
-    """How an episode of :class:`~lerobot_umift.sim.env.UmiftEnv` ended, from its last ``info``.
-
-    ``"success"``; ``"safety_stop"`` (a CoinFT or controller limit, ``info["safety_event"]`` says
-    which); the task's failure name (``"too_many_wipes"``, ``"eraser_fell_off_table"``,
-    ``"physics_unstable"``, ...); or ``"step_limit"`` when the episode ran out of steps without
-    ending (``ended`` False).
-    """
-    if info.get("is_success", False):
-        return SUCCESS
-    failure = str(info.get("failure") or "")
-    if failure:
-        return failure
-    return ENDED_WITHOUT_SUCCESS if ended else STEP_LIMIT
 
 
 def load_policy(path: str | Path, device: str = "cpu"):

@@ -34,6 +34,7 @@ import numpy as np
 
 from lerobot_umift.control.stiffness import K_MAX_N_PER_M
 from lerobot_umift.features import ACP_ACTION_SLICES
+from lerobot_umift.sim.outcome import episode_outcome
 
 HEIGHT_SHIFT_M = 0.003  # half range of the socket / board height change for the replays
 
@@ -53,7 +54,7 @@ class Rates:
         if info.get("is_success"):
             self.successes += 1
         else:
-            self.failures[_reason(info)] += 1
+            self.failures[episode_outcome(info, ended=bool(info.get("terminated")))] += 1
 
     @property
     def rate(self) -> float:
@@ -64,12 +65,6 @@ class Rates:
         """One row of the report."""
         reasons = ", ".join(f"{k} {v}" for k, v in self.failures.most_common())
         return f"  {self.name:44s} {self.successes:3d}/{self.episodes:<3d} = {100 * self.rate:5.1f} %   {reasons}"
-
-
-def _reason(info: dict) -> str:
-    if info.get("safety_event"):
-        return "safety_stop"
-    return info.get("failure") or "timeout"
 
 
 def skewer_rates(seeds, scenario: str = "normal") -> tuple[Rates, Rates]:
@@ -100,7 +95,7 @@ def record_expert(env, expert, seed: int) -> tuple[dict, list[np.ndarray], list[
         poses.append(env.backend.tcp_pose())
         if terminated or truncated:
             break
-    return info, actions, poses
+    return {**info, "terminated": bool(terminated)}, actions, poses
 
 
 def replay(env, seed: int, actions: list[np.ndarray], move_world: Callable[[float], None], shift_m: float, hold_steps: int = 20) -> dict:
@@ -108,11 +103,12 @@ def replay(env, seed: int, actions: list[np.ndarray], move_world: Callable[[floa
     env.reset(seed=seed)
     move_world(shift_m)
     info: dict = {}
+    terminated = False
     for action in actions + [actions[-1]] * hold_steps:
         _, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             break
-    return info
+    return {**info, "terminated": bool(terminated)}
 
 
 def _shift(seed: int, shift_m: float) -> float:

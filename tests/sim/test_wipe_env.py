@@ -116,6 +116,20 @@ def test_expert_wipes_the_board(wipe_env):
     info = run_expert(wipe_env, seed=1)
     assert info["is_success"] and info["remaining_ink_cm2"] < 1.0 and info["wipe_count"] <= 5
     assert info["failure"] == "" and info["stiffness_clamped"] == 0
+    assert info["terminated"]  # the env ended it on success, not the step limit
+
+
+def test_an_episode_cut_by_the_step_limit_is_named_as_umift_rollout_names_it(wipe_env):
+    """sim-discrimination's failure counts use rollout's outcome names (one classifier, sim/outcome.py)."""
+    from lerobot_umift.sim.discrimination import Rates
+
+    cut = run_expert(wipe_env, seed=1, max_steps=15)
+    assert cut["terminated"] is False and cut["steps"] == 15
+    rates = Rates("cut at 15 steps")
+    rates.add(cut)
+    rates.add({**cut, "failure": "safety_stop", "safety_event": "left CoinFT fy 21 N > 20 N", "terminated": True})
+    assert rates.successes == 0 and dict(rates.failures) == {"step_limit": 1, "safety_stop": 1}
+    assert "step_limit 1" in rates.line()
 
 
 def test_weak_grasp_slips_firm_grasp_holds(wipe_env):

@@ -179,7 +179,8 @@ class WipeExpert:
 
 
 def run_episode(env, expert: WipeExpert, seed: int, frames: list | None = None, max_steps: int | None = None) -> dict:
-    """Roll one expert episode (up to the env's limit or ``max_steps``); returns the final info plus ``steps``."""
+    """Roll one expert episode (up to the env's limit or ``max_steps``); returns the final info plus ``steps`` and
+    ``terminated`` (the env ended it, rather than the step limit)."""
     observation, info = env.reset(seed=seed)
     expert.reset(env)
     if frames is not None:
@@ -187,11 +188,11 @@ def run_episode(env, expert: WipeExpert, seed: int, frames: list | None = None, 
     spec = getattr(env, "spec", None)
     limit = spec.max_episode_steps if spec is not None and spec.max_episode_steps else env.unwrapped.task_impl.max_episode_steps
     limit = min(limit, max_steps) if max_steps else limit
-    steps = 0
+    steps, terminated = 0, False
     for steps in range(1, limit + 1):
         observation, reward, terminated, truncated, info = env.step(expert.act(observation))
         if frames is not None:
             frames.append(env.render())
         if terminated or truncated:
             break
-    return {**info, "steps": steps}
+    return {**info, "steps": steps, "terminated": bool(terminated)}
