@@ -17,9 +17,16 @@ import argparse
 import json
 from collections import defaultdict
 from dataclasses import dataclass
+from itertools import pairwise
 from pathlib import Path
 
-from lerobot_umift.evaluation.paper import PAPER_RESULTS, PAPER_WILD_RESULTS, POLICY_ORDER, VARIANT_LABELS
+from lerobot_umift.evaluation.paper import (
+    PAPER_RESULTS,
+    PAPER_WILD_RESULTS,
+    POLICY_ORDER,
+    VARIANT_LABELS,
+)
+from lerobot_umift.evaluation.stats import fisher_one_sided, wilson_interval
 
 LAB = "lab"
 
@@ -139,7 +146,43 @@ def task_table(task: str, runs: list[EvalRun]) -> str:
             n = sum(v[1] for v in paper_rows.values())
             paper_overall = f"{100.0 * k / n:.0f} %"
         lines.append(f"| {policy} | " + " | ".join(cells) + f" | {overall} | {paper_overall} |")
-    return "\n".join(lines)
+    return "\n".join(lines + [""] + ordering_lines(by_policy, scenarios, policies))
+
+
+SIGNIFICANCE = 0.05
+
+
+def _totals(runs: dict[str, EvalRun], scenarios: list[str]) -> tuple[int, int]:
+    chosen = [runs[s] for s in scenarios if s in runs]
+    return sum(r.successes for r in chosen), sum(r.episodes for r in chosen)
+
+
+def ordering_lines(by_policy: dict[str, dict[str, EvalRun]], scenarios: list[str], policies: list[str]) -> list[str]:
+    """Under a task table: each policy's overall rate with its 95 % interval, and the paper's ordering tested.
+
+    Each neighbouring pair of the paper's rows (ACP over DP w/ F, DP w/ F over DP) is compared on the
+    scenarios both were evaluated on, with a one-sided Fisher exact test.
+    """
+    intervals = []
+    for policy in policies:
+        k, n = _totals(by_policy[policy], scenarios)
+        if n:
+            low, high = wilson_interval(k, n)
+            intervals.append(f"{policy} {100 * k / n:.0f} % ({100 * low:.0f}-{100 * high:.0f})")
+    lines = ["Overall with 95 % Wilson intervals: " + ", ".join(intervals) + "."] if intervals else []
+    ordered = [p for p in POLICY_ORDER if p in by_policy]
+    tests = []
+    for better, worse in pairwise(ordered):
+        shared = [s for s in scenarios if s in by_policy[better] and s in by_policy[worse]]
+        if not shared:
+            continue
+        (k_a, n_a), (k_b, n_b) = _totals(by_policy[better], shared), _totals(by_policy[worse], shared)
+        p = fisher_one_sided(k_a, n_a, k_b, n_b)
+        verdict = "shown" if p < SIGNIFICANCE else "not shown"
+        tests.append(f"{better} > {worse}: {k_a}/{n_a} vs {k_b}/{n_b}, p = {p:.2g} ({verdict})")
+    if tests:
+        lines.append(f"The paper's ordering, one-sided Fisher exact test at {SIGNIFICANCE:g}: " + "; ".join(tests) + ".")
+    return lines
 
 
 def wild_table(runs: list[EvalRun]) -> str:
