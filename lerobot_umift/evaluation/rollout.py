@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from collections import Counter
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +40,7 @@ class ForceTrace:
     outcome: str = ""  # see :func:`episode_outcome`; empty in a trace saved before outcomes were kept
     detail: str = ""  # the safety event's description for a safety stop
     seed: int | None = None
+    step_log: list[dict[str, float]] = field(default_factory=list)  # with log_steps: evaluation.step_log rows (not saved)
 
     def save(self, path: str | Path) -> Path:
         """Write as .npz."""
@@ -86,15 +87,19 @@ def rollout_episodes(
     image_size: int = 96,
     device: str = "cpu",
     max_steps: int | None = None,
+    log_steps: bool = False,
 ) -> Iterator[ForceTrace]:
     """One episode of the policy per seed (policy and env loaded once), each with its forces and outcome.
 
     The torch generator is seeded with the episode's seed, so a rerun samples the same actions;
     ``lerobot-eval`` draws its own diffusion noise, so its successes on the same env seeds can differ.
+    With ``log_steps``, each trace's ``step_log`` holds one :func:`~lerobot_umift.evaluation.step_log.step_row`
+    per step.
     """
     import torch
 
     from lerobot_umift.deploy.observation import policy_inputs
+    from lerobot_umift.evaluation.step_log import step_row
     from lerobot_umift.sim.env import UmiftEnv
 
     policy, preprocessor, postprocessor = load_policy(policy_path, device)
@@ -107,7 +112,7 @@ def rollout_episodes(
             torch.manual_seed(seed)
             observation, info = env.reset(seed=seed)
             policy.reset()
-            times, contact, grasp = [], [], []
+            times, contact, grasp, rows = [], [], [], []
             steps, ended = 0, False
             for steps in range(1, limit + 1):
                 inputs = policy_inputs(observation["agent_pos"], observation["pixels"]["rgb"], observation["depth"] / 1000.0,
@@ -116,18 +121,21 @@ def rollout_episodes(
                 batch["task"] = [env.task_description]
                 with torch.inference_mode():
                     action = postprocessor(policy.select_action(preprocessor(batch)))
-                observation, _, terminated, truncated, info = env.step(action.squeeze(0).cpu().numpy())
+                executed = action.squeeze(0).cpu().numpy()
+                observation, _, terminated, truncated, info = env.step(executed)
                 state = observation["agent_pos"]
                 wrench_tcp = geometry.wrench_tcp(state[10:16], state[16:22], state[9])
                 times.append(env.sim.time_s)
                 contact.append(float(np.linalg.norm(wrench_tcp[:3])))
                 grasp.append(float(geometry.grasp_force_n(state[10:16], state[16:22])))
+                if log_steps:
+                    rows.append(step_row(steps, env.sim.time_s, state, executed, info, geometry))
                 if terminated or truncated:
                     ended = True
                     break
             outcome = episode_outcome(info, ended)
             yield ForceTrace(np.asarray(times), np.asarray(contact), np.asarray(grasp), bool(info.get("is_success", False)),
-                             steps, outcome, str(info.get("safety_event") or "") if outcome == SAFETY_STOP else "", seed)
+                             steps, outcome, str(info.get("safety_event") or "") if outcome == SAFETY_STOP else "", seed, rows)
     finally:
         env.close()
 
@@ -160,6 +168,7 @@ def run(args: argparse.Namespace) -> int:
     if not (Path(args.checkpoint) / "config.json").is_file():
         raise SystemExit(f"{args.checkpoint} is not a policy folder (no config.json): pass the pretrained_model folder "
                          "lerobot-train wrote, e.g. outputs/train/checkpoints/last/pretrained_model")
+    from lerobot_umift.evaluation.step_log import write_step_log
     from lerobot_umift.sim.tasks.base import UnknownNameError, task_class
 
     try:
@@ -168,8 +177,12 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit(f"{error} (--task, --scenario)") from None
     seeds = range(args.seed, args.seed + args.episodes)
     traces = []
-    for trace in rollout_episodes(args.checkpoint, args.task, args.scenario, seeds, args.image_size, args.device, args.max_steps):
+    episodes = rollout_episodes(args.checkpoint, args.task, args.scenario, seeds, args.image_size, args.device, args.max_steps,
+                                log_steps=args.steps_out is not None)
+    for trace in episodes:
         traces.append(trace)
+        if args.steps_out is not None:
+            write_step_log(trace.step_log, Path(args.steps_out) / f"steps_seed{trace.seed}.csv")
         print(f"seed {trace.seed}: {trace.outcome} after {trace.steps} steps" + (f" ({trace.detail})" if trace.detail else ""),
               flush=True)
         if args.forces_out is not None and len(traces) == 1:
@@ -177,6 +190,8 @@ def run(args: argparse.Namespace) -> int:
     print(outcome_summary(traces))
     if args.forces_out is not None:
         print(f"force trace of seed {args.seed}: {Path(args.forces_out) / 'forces.npz'}")
+    if args.steps_out is not None:
+        print(f"per-step logs: {Path(args.steps_out) / 'steps_seed<SEED>.csv'}")
     return 0
 
 
@@ -195,4 +210,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--max-steps", type=int, default=None, help="end an episode after this many policy steps")
     parser.add_argument("--forces-out", default=None,
                         help="folder for the first episode's forces.npz (an eval folder of umift report gets its force plot)")
+    parser.add_argument("--steps-out", default=None,
+                        help="folder for one CSV per episode, a row per step: commanded stiffness, spring offset and grasp "
+                             "force, each finger's measured force, the task's info (steps_seed<SEED>.csv)")
     parser.set_defaults(func=run)

@@ -37,7 +37,7 @@ def test_cli_rolls_each_seed_and_writes_the_first_force_trace(tmp_path, hf_home,
     policy_dir = tiny_policy_dir
     out = tmp_path / "eval"
     args = ["rollout", str(policy_dir), "--episodes", "2", "--seed", "7", "--max-steps", "2",
-            "--image-size", str(tiny_policy_image), "--forces-out", str(out)]
+            "--image-size", str(tiny_policy_image), "--forces-out", str(out), "--steps-out", str(out / "steps")]
     assert main(args) == 0
     printed = capsys.readouterr().out.splitlines()
     printed = printed[next(i for i, line in enumerate(printed) if line.startswith("seed ")):]  # after LeRobot's loading message
@@ -46,6 +46,43 @@ def test_cli_rolls_each_seed_and_writes_the_first_force_trace(tmp_path, hf_home,
     trace = ForceTrace.load(out / "forces.npz")
     assert trace.steps == 2 and trace.outcome == "step_limit" and trace.seed == 7 and len(trace.time_s) == 2
     assert trace.time_s[1] > trace.time_s[0]
+    # One CSV per episode, a row per step, the task's info beside the commands and the finger forces.
+    import csv
+
+    for seed in (7, 8):
+        rows = list(csv.DictReader((out / "steps" / f"steps_seed{seed}.csv").open()))
+        assert [int(row["step"]) for row in rows] == [1, 2]
+        assert float(rows[1]["time_s"]) > float(rows[0]["time_s"])
+        assert {"cmd_stiffness_n_per_m", "cmd_grasp_force_n", "left_fz_n", "info_remaining_ink_cm2"} <= set(rows[0])
+        assert float(rows[0]["info_remaining_ink_cm2"]) > 1.0  # nothing wiped yet
+    assert float(rows[0]["time_s"]) == pytest.approx(trace.time_s[0])  # the same clock as forces.npz
+
+
+def test_step_row_reads_the_commands_from_the_action_and_the_forces_from_the_state():
+    import numpy as np
+
+    from lerobot_umift.control.fingers import FingerGeometry
+    from lerobot_umift.evaluation.step_log import step_row, write_step_log
+
+    geometry = FingerGeometry()
+    state = np.zeros(22)
+    state[:3], state[9] = (0.1, 0.2, 0.3), 0.04
+    state[12] = state[18] = -12.0  # both fingers squeezing at 12 N (CoinFT z points at the object)
+    action = np.zeros(21)
+    action[2], action[11] = 0.30, 0.27  # virtual target 3 cm below the reference
+    action[18], action[19], action[20] = 800.0, 0.035, 15.0
+    info = {"is_success": False, "remaining_ink_cm2": 42.5, "failure": "", "lit": True, "pins": np.zeros(2)}
+    row = step_row(3, 1.25, state, action, info, geometry)
+    assert row["step"] == 3 and row["tcp_z_m"] == pytest.approx(0.3) and row["gripper_width_m"] == pytest.approx(0.04)
+    assert row["cmd_stiffness_n_per_m"] == 800.0 and row["cmd_spring_offset_m"] == pytest.approx(0.03)
+    assert row["cmd_gripper_width_m"] == pytest.approx(0.035) and row["cmd_grasp_force_n"] == 15.0
+    assert row["grasp_force_n"] == pytest.approx(12.0) and row["left_fz_n"] == -12.0
+    assert row["contact_force_n"] == pytest.approx(0.0, abs=1e-9)  # a pure squeeze cancels at the TCP
+    # Scalars and flags of the task's info are kept; strings and arrays are not.
+    assert row["info_remaining_ink_cm2"] == 42.5 and row["info_lit"] == 1.0 and row["info_is_success"] == 0.0
+    assert "info_failure" not in row and "info_pins" not in row
+    with pytest.raises(ValueError, match="at least one step"):
+        write_step_log([], "unused.csv")
 
 
 def test_cli_refuses_a_folder_that_is_not_a_policy_and_unknown_names(tmp_path, tiny_policy_dir):
