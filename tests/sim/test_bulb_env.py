@@ -50,6 +50,7 @@ def test_expert_seats_the_bulb_and_it_lights_in_info_and_render():
     assert info["is_success"] and info["lit"] and info["failure"] == ""
     assert expert.phase == "release"  # it lit only after the twist, once the push eased off
     assert info["plunger_compression_m"] > 0.0005 and 30.0 < info["pin_angle_deg"] < 50.0
+    assert info["bulb_axis_offset_m"] < 0.0015  # seated in the bore (1.5 mm clearance)
     lit = env.render().astype(int)
     task = env.task_impl
     assert env.sim.model.mat_emission[task.glass_material] == 1.0

@@ -387,7 +387,9 @@ class BulbInsertionTask(Task):
         self.lit = self.is_lit()
         pins = self.pins_in_socket()
         grasped = bool(self.pad_forces_n.min() > 0.0)
+        bulb_in_socket = np.linalg.inv(self.world_T_socket()) @ self.world_T_bulb()
         info = {
+            "bulb_axis_offset_m": float(np.linalg.norm(bulb_in_socket[:2, 3])),  # base centre off the bore's axis
             "lit": self.lit,
             "pin_angle_deg": float(np.mean(pins[:, 0])),
             "pin_depth_m": float(np.mean(pins[:, 1])),
