@@ -146,7 +146,7 @@ def task_table(task: str, runs: list[EvalRun]) -> str:
             n = sum(v[1] for v in paper_rows.values())
             paper_overall = f"{100.0 * k / n:.0f} %"
         lines.append(f"| {policy} | " + " | ".join(cells) + f" | {overall} | {paper_overall} |")
-    return "\n".join(lines + [""] + ordering_lines(by_policy, scenarios, policies))
+    return "\n".join(lines + [""] + ordering_lines(by_policy, scenarios, policies, paper))
 
 
 SIGNIFICANCE = 0.05
@@ -157,11 +157,17 @@ def _totals(runs: dict[str, EvalRun], scenarios: list[str]) -> tuple[int, int]:
     return sum(r.successes for r in chosen), sum(r.episodes for r in chosen)
 
 
-def ordering_lines(by_policy: dict[str, dict[str, EvalRun]], scenarios: list[str], policies: list[str]) -> list[str]:
+def ordering_lines(
+    by_policy: dict[str, dict[str, EvalRun]],
+    scenarios: list[str],
+    policies: list[str],
+    paper: dict[str, dict[str, tuple[int, int]]] | None = None,
+) -> list[str]:
     """Under a task table: each policy's overall rate with its 95 % interval, and the paper's ordering tested.
 
     Each neighbouring pair of the paper's rows (ACP over DP w/ F, DP w/ F over DP) is compared on the
-    scenarios both were evaluated on, with a one-sided Fisher exact test.
+    scenarios both were evaluated on, with a one-sided Fisher exact test; the same test on the paper's
+    own counts for those scenarios (``paper``: policy -> scenario -> (k, n)) is printed beside it.
     """
     intervals = []
     for policy in policies:
@@ -179,7 +185,12 @@ def ordering_lines(by_policy: dict[str, dict[str, EvalRun]], scenarios: list[str
         (k_a, n_a), (k_b, n_b) = _totals(by_policy[better], shared), _totals(by_policy[worse], shared)
         p = fisher_one_sided(k_a, n_a, k_b, n_b)
         verdict = "shown" if p < SIGNIFICANCE else "not shown"
-        tests.append(f"{better} > {worse}: {k_a}/{n_a} vs {k_b}/{n_b}, p = {p:.2g} ({verdict})")
+        test = f"{better} > {worse}: {k_a}/{n_a} vs {k_b}/{n_b}, p = {p:.2g} ({verdict}"
+        paper_a, paper_b = (paper or {}).get(better, {}), (paper or {}).get(worse, {})
+        if all(s in paper_a and s in paper_b for s in shared):
+            (pk_a, pn_a), (pk_b, pn_b) = ([sum(rows[s][i] for s in shared) for i in (0, 1)] for rows in (paper_a, paper_b))
+            test += f"; paper {pk_a}/{pn_a} vs {pk_b}/{pn_b}, p = {fisher_one_sided(pk_a, pn_a, pk_b, pn_b):.2g}"
+        tests.append(test + ")")
     if tests:
         lines.append(f"The paper's ordering, one-sided Fisher exact test at {SIGNIFICANCE:g}: " + "; ".join(tests) + ".")
     return lines

@@ -40,9 +40,10 @@ def test_tables_follow_the_paper_layout_and_the_wild_study_is_separate(tmp_path,
     assert main.index("| ACP |") < main.index("| DP |")
     assert "wild_test" not in main  # the wild runs never enter the lab table
     # Under the table: each overall rate with its 95 % interval, and the paper's ordering tested on the
-    # scenarios both policies have (normal only: 4/5 vs 0/5, p = 6/252).
+    # scenarios both policies have (normal only: 4/5 vs 0/5, p = 6/252), the paper's own counts beside
+    # it (skewering normal, ACP 5/5 vs DP 2/5: p = 0.083).
     assert "Overall with 95 % Wilson intervals: ACP 50 % (24-76), DP 0 % (0-43)." in main
-    assert "ACP > DP: 4/5 vs 0/5, p = 0.024 (shown)" in main
+    assert "ACP > DP: 4/5 vs 0/5, p = 0.024 (shown; paper 5/5 vs 2/5, p = 0.083)" in main
     # In-the-wild: lab-data row first, each with the paper's figure beside it.
     assert "| ACP | lab | 1/5 | 4/20 |" in wild and "| ACP | in-the-wild | 3/5 | 20/20 |" in wild
     assert wild.index("| lab |") < wild.index("| in-the-wild |")
