@@ -246,11 +246,18 @@ def bar_chart(runs: list[EvalRun], path: Path) -> Path:
     return path
 
 
+def traced_runs(runs: list[EvalRun]) -> list[EvalRun]:
+    """The runs with a saved force trace, in the table's order: the paper's policies first, then by scenario."""
+    rank = {policy: i for i, policy in enumerate(POLICY_ORDER)}
+    traced = [run for run in runs if run.forces is not None]
+    return sorted(traced, key=lambda run: (rank.get(run.policy, len(rank)), run.policy, run.scenario))
+
+
 def force_plot(runs: list[EvalRun], path: Path) -> Path | None:
     """External contact force and grasp force over time, one row per policy with a saved trace."""
     from lerobot_umift.evaluation.rollout import ForceTrace
 
-    traced = [run for run in runs if run.forces is not None]
+    traced = traced_runs(runs)
     if not traced:
         return None
     import matplotlib
@@ -263,7 +270,8 @@ def force_plot(runs: list[EvalRun], path: Path) -> Path | None:
         trace = ForceTrace.load(run.forces)
         axis.plot(trace.time_s, trace.contact_force_n, label="contact force |F| at the TCP (N)")
         axis.plot(trace.time_s, trace.grasp_force_n, label="grasp force (N)")
-        axis.set_title(f"{run.policy} on {run.task} [{run.scenario}]: {'success' if trace.is_success else 'failure'}")
+        ending = trace.outcome or ("success" if trace.is_success else "failure")  # old traces carry no outcome
+        axis.set_title(f"{run.policy} on {run.task} [{run.scenario}]: {ending}")
         axis.set_ylabel("N")
         axis.legend(fontsize=8)
     axes[-1, 0].set_xlabel("time (s)")

@@ -7,7 +7,13 @@ import json
 import pytest
 
 from lerobot_umift.cli import main as umift
-from lerobot_umift.evaluation.report import ReportError, write_report, write_run_info
+from lerobot_umift.evaluation.report import (
+    ReportError,
+    find_runs,
+    traced_runs,
+    write_report,
+    write_run_info,
+)
 
 
 def _eval_output(folder, successes: int, episodes: int):
@@ -57,3 +63,18 @@ def test_a_folder_without_eval_outputs_or_with_a_bad_label_is_refused(tmp_path):
     (folder / "umift_run.json").write_text(json.dumps({"policy": "ACP"}))
     with pytest.raises(ReportError, match="write_run_info"):
         write_report([tmp_path], tmp_path / "report")
+
+
+def test_force_plots_follow_the_table_order(tmp_path):
+    import numpy as np
+
+    from lerobot_umift.evaluation.rollout import ForceTrace
+
+    task = "WhiteboardWipe-v0"
+    for variant, outcome in (("dp", "step_limit"), ("acp", "success"), ("dp_force", "too_many_wipes")):
+        folder = _eval_output(tmp_path / "eval" / task / variant / "normal", 1, 5)
+        ForceTrace(np.arange(3.0), np.ones(3), np.ones(3), outcome == "success", 3, outcome).save(folder / "forces.npz")
+    _eval_output(tmp_path / "eval" / task / "acp" / "board_height", 0, 5)  # no trace: not plotted
+    assert [run.policy for run in traced_runs(find_runs([tmp_path / "eval"]))] == ["ACP", "DP w/ F", "DP"]
+    write_report([tmp_path / "eval"], tmp_path / "report")
+    assert (tmp_path / "report" / f"forces_{task}.png").stat().st_size > 5_000
