@@ -99,7 +99,7 @@ def rollout_episodes(
     import torch
 
     from lerobot_umift.deploy.observation import policy_inputs
-    from lerobot_umift.evaluation.step_log import step_row
+    from lerobot_umift.evaluation.step_log import fused_forces, step_row
     from lerobot_umift.sim.env import UmiftEnv
 
     policy, preprocessor, postprocessor = load_policy(policy_path, device)
@@ -124,10 +124,10 @@ def rollout_episodes(
                 executed = action.squeeze(0).cpu().numpy()
                 observation, _, terminated, truncated, info = env.step(executed)
                 state = observation["agent_pos"]
-                wrench_tcp = geometry.wrench_tcp(state[10:16], state[16:22], state[9])
+                contact_force, grasp_force = fused_forces(state, geometry)
                 times.append(env.sim.time_s)
-                contact.append(float(np.linalg.norm(wrench_tcp[:3])))
-                grasp.append(float(geometry.grasp_force_n(state[10:16], state[16:22])))
+                contact.append(contact_force)
+                grasp.append(grasp_force)
                 if log_steps:
                     rows.append(step_row(steps, env.sim.time_s, state, executed, info, geometry))
                 if terminated or truncated:

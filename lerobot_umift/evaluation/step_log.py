@@ -23,6 +23,16 @@ from lerobot_umift.features import ACP_ACTION_SLICES
 _AXES = ("fx", "fy", "fz")
 
 
+def fused_forces(state: np.ndarray, geometry: FingerGeometry) -> tuple[float, float]:
+    """(contact force |f| at the TCP, grasp force) in N from ``observation.state``'s two finger wrenches.
+
+    The squeeze cancels in the fused TCP wrench, so the first is the external contact alone.
+    """
+    left, right = state[10:16], state[16:22]
+    contact = float(np.linalg.norm(geometry.wrench_tcp(left, right, state[9])[:3]))
+    return contact, float(geometry.grasp_force_n(left, right))
+
+
 def step_row(
     step: int, time_s: float, state: np.ndarray, action: np.ndarray, info: Mapping[str, Any], geometry: FingerGeometry
 ) -> dict[str, float]:
@@ -42,8 +52,7 @@ def step_row(
     row["cmd_spring_offset_m"] = float(np.linalg.norm(virtual[:3] - reference[:3]))
     row["cmd_gripper_width_m"] = float(action[ACP_ACTION_SLICES["gripper_width_m"]][0])
     row["cmd_grasp_force_n"] = float(action[ACP_ACTION_SLICES["grasp_force_n"]][0])
-    row["contact_force_n"] = float(np.linalg.norm(geometry.wrench_tcp(left, right, state[9])[:3]))
-    row["grasp_force_n"] = float(geometry.grasp_force_n(left, right))
+    row["contact_force_n"], row["grasp_force_n"] = fused_forces(state, geometry)
     for finger, wrench in (("left", left), ("right", right)):
         row |= {f"{finger}_{axis}_n": float(wrench[i]) for i, axis in enumerate(_AXES)}
     for key, value in sorted(info.items()):
