@@ -39,13 +39,23 @@ def make_acp_umift_pre_post_processors(
     """Rename -> batch -> device -> normalise (wrench window); unnormalise (identity) -> cpu."""
     steps = make_default_policy_processor_steps(config, dataset_stats)
     normalized = {k: ft for k, ft in config.input_features.items() if k in NORMALIZED_INPUTS}
-    normalize = NormalizerProcessorStep(features=normalized, norm_map=config.normalization_mapping, stats=dataset_stats)
+    # Only the normalised features' statistics are saved. ``lerobot-train --resume=true`` reloads this
+    # step with every input and output feature and the config's norm map (STATE: MEAN_STD); a feature
+    # without statistics passes through, so observation.state stays in physical units on resume too.
+    normalize = NormalizerProcessorStep(
+        features=normalized, norm_map=config.normalization_mapping, stats=normalized_input_stats(dataset_stats)
+    )
     unnormalize = UnnormalizerProcessorStep(
         features={k: ft for k, ft in config.output_features.items() if k == "action"},
         norm_map=config.normalization_mapping,
-        stats=dataset_stats,
+        stats={},
     )
     return make_policy_processor_pipelines(
         input_steps=[steps.rename_observations, steps.add_batch_dim, steps.to_device, normalize],
         output_steps=[unnormalize, steps.to_cpu],
     )
+
+
+def normalized_input_stats(dataset_stats: dict[str, dict[str, Any]] | None) -> dict[str, dict[str, Any]]:
+    """The statistics of :data:`NORMALIZED_INPUTS` only (the rest of the dataset's stay out of the checkpoint)."""
+    return {key: value for key, value in (dataset_stats or {}).items() if key in NORMALIZED_INPUTS}

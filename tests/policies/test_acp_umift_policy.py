@@ -535,3 +535,40 @@ def test_a_checkpoint_from_before_the_pose_normaliser_loads_with_raw_poses_and_a
     save_file({k: v for k, v in weights.items() if k != "model.obs_proj.weight"}, weights_file)
     with pytest.raises(RuntimeError, match=r"does not match.*obs_proj"):
         AcpUmiftPolicy.from_pretrained(tmp_path)
+
+
+def test_processors_reloaded_as_lerobot_train_resumes_leave_the_state_in_physical_units(tmp_path):
+    """``lerobot-train --resume=true`` reloads the normaliser with every feature and the config's norm map.
+
+    The pose in observation.state must still reach the model raw (it is made relative inside), and
+    the wrench window must still be normalised with the saved statistics.
+    """
+    from lerobot.processor import PolicyProcessorPipeline
+
+    from lerobot_policy_acp_umift import make_acp_umift_pre_post_processors
+
+    policy = _policy()
+    stats = {
+        F.WRENCH_WINDOW_KEY: {"mean": np.full(12, 0.5), "std": np.full(12, 2.0)},
+        "observation.state": {"mean": np.full(F.STATE_DIM, 3.0), "std": np.full(F.STATE_DIM, 7.0)},
+        "action": {"mean": np.full(21, 1.0), "std": np.full(21, 5.0)},
+    }
+    pre, _ = make_acp_umift_pre_post_processors(policy.config, dataset_stats=stats)
+    pre.save_pretrained(tmp_path)
+    config = policy.config
+    resumed = PolicyProcessorPipeline.from_pretrained(
+        tmp_path,
+        config_filename="policy_preprocessor.json",
+        overrides={  # what lerobot_train passes on resume
+            "device_processor": {"device": "cpu"},
+            "normalizer_processor": {
+                "features": {**config.input_features, **config.output_features},
+                "norm_map": config.normalization_mapping,
+            },
+            "rename_observations_processor": {"rename_map": {}},
+        },
+    )
+    obs = _observation(make_batch(seed=4))
+    out = resumed(dict(obs))
+    torch.testing.assert_close(out["observation.state"], obs["observation.state"], rtol=0, atol=0)
+    torch.testing.assert_close(out[F.WRENCH_WINDOW_KEY], (obs[F.WRENCH_WINDOW_KEY] - 0.5) / 2.0, atol=1e-6, rtol=1e-6)
