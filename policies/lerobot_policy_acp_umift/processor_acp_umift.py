@@ -42,9 +42,8 @@ def make_acp_umift_pre_post_processors(
     # Only the normalised features' statistics are saved. ``lerobot-train --resume=true`` reloads this
     # step with every input and output feature and the config's norm map (STATE: MEAN_STD); a feature
     # without statistics passes through, so observation.state stays in physical units on resume too.
-    normalize = NormalizerProcessorStep(
-        features=normalized, norm_map=config.normalization_mapping, stats=normalized_input_stats(dataset_stats)
-    )
+    normalized_stats = {k: v for k, v in (dataset_stats or {}).items() if k in NORMALIZED_INPUTS}
+    normalize = NormalizerProcessorStep(features=normalized, norm_map=config.normalization_mapping, stats=normalized_stats)
     unnormalize = UnnormalizerProcessorStep(
         features={k: ft for k, ft in config.output_features.items() if k == "action"},
         norm_map=config.normalization_mapping,
@@ -55,7 +54,3 @@ def make_acp_umift_pre_post_processors(
         output_steps=[unnormalize, steps.to_cpu],
     )
 
-
-def normalized_input_stats(dataset_stats: dict[str, dict[str, Any]] | None) -> dict[str, dict[str, Any]]:
-    """The statistics of :data:`NORMALIZED_INPUTS` only (the rest of the dataset's stay out of the checkpoint)."""
-    return {key: value for key, value in (dataset_stats or {}).items() if key in NORMALIZED_INPUTS}
