@@ -13,7 +13,13 @@ from lerobot_umift.geometry import rotation_to_quaternion
 from lerobot_umift.geometry.se3 import rot_y
 from lerobot_umift.sim.env import UmiftEnv, acp_action
 from lerobot_umift.sim.experts import SkewerExpert, SkewerExpertConfig, run_episode
-from lerobot_umift.sim.tasks.skewer import MAX_ROTATION_DEG, SCENARIO_GEOMETRY, SkewerZucchiniTask
+from lerobot_umift.sim.tasks.skewer import (
+    MAX_ROTATION_DEG,
+    SCENARIO_GEOMETRY,
+    SLICE_RADIUS_M,
+    START_HEIGHT_ABOVE_TIP_M,
+    SkewerZucchiniTask,
+)
 
 TASK = "SkewerZucchini-v0"
 
@@ -67,6 +73,17 @@ def test_opening_the_fingers_drops_the_slice(skewer_env):
         if terminated:
             break
     assert info["failure"] in ("slice_dropped", "slice_slipped") and not info["is_success"]
+
+
+def test_info_says_where_the_slice_is_against_the_spike(skewer_env):
+    _, start = skewer_env.reset(seed=4)
+    assert start["slice_bottom_above_tip_m"] == pytest.approx(START_HEIGHT_ABOVE_TIP_M, abs=0.001)
+    assert 0.0 < start["slice_axis_offset_m"] < math.hypot(0.04, 0.04) + 0.006  # the start is drawn within 4 cm of the tip
+    end = run_expert(skewer_env, seed=4)
+    assert end["is_success"]
+    assert end["slice_axis_offset_m"] < 0.25 * SLICE_RADIUS_M  # the spike went through near the centre
+    # past the tip, the bottom face is as far below it as the slice has slid down the spike
+    assert end["slice_bottom_above_tip_m"] == pytest.approx(-end["penetration_m"], abs=0.001)
 
 
 def test_puncture_only_above_the_threshold_force():

@@ -340,7 +340,12 @@ class SkewerZucchiniTask(Task):
         needed = self.geometry.thickness_m + EXIT_MARGIN_M
         depth = self.penetration_m()
         grasped = bool(self.pad_forces_n.min() > 0.0)
+        slice_centre = self.world_T_slice()[:3, 3]
         info = {
+            # where the slice is against the spike, for step logs: its centre off the spike's axis (the
+            # fork's middle tine), and its bottom face's height above the tip (negative once past it)
+            "slice_axis_offset_m": float(np.linalg.norm(slice_centre[:2] - self.spike_tip[:2])),
+            "slice_bottom_above_tip_m": float(slice_centre[2] - 0.5 * self.geometry.thickness_m - self.spike_tip[2]),
             "punctured": self.punctured,
             "penetration_m": depth,
             "spike_force_n": self.spike_force_n,
