@@ -79,12 +79,24 @@ def load_policy(path: str | Path, device: str = "cpu"):
     return policy, preprocessor, postprocessor
 
 
+def trained_image_size(config) -> int:
+    """The camera side the policy was trained on: its RGB input feature's (C, H, W) shape, which is the
+    recorded dataset's image size (the backbone's own ``image_size`` may differ: it resizes to that)."""
+    feature = config.input_features.get("observation.images.rgb")
+    if feature is None:
+        raise ValueError("the policy has no observation.images.rgb input: pass the image size explicitly")
+    height, width = feature.shape[-2:]
+    if height != width:
+        raise ValueError(f"the policy was trained on {height}x{width} images; the sim cameras are square: pass the image size explicitly")
+    return int(height)
+
+
 def rollout_episodes(
     policy_path: str | Path,
     task: str = "WhiteboardWipe-v0",
     scenario: str | None = None,
     seeds: Iterable[int] = (0,),
-    image_size: int = 96,
+    image_size: int | None = None,
     device: str = "cpu",
     max_steps: int | None = None,
     log_steps: bool = False,
@@ -94,7 +106,7 @@ def rollout_episodes(
     The torch generator is seeded with the episode's seed, so a rerun samples the same actions;
     ``lerobot-eval`` draws its own diffusion noise, so its successes on the same env seeds can differ.
     With ``log_steps``, each trace's ``step_log`` holds one :func:`~lerobot_umift.evaluation.step_log.step_row`
-    per step.
+    per step. ``image_size`` (the cameras' side) defaults to the one the policy was trained on.
     """
     import torch
 
@@ -103,6 +115,7 @@ def rollout_episodes(
     from lerobot_umift.sim.env import UmiftEnv
 
     policy, preprocessor, postprocessor = load_policy(policy_path, device)
+    image_size = image_size or trained_image_size(policy.config)
     env = UmiftEnv(task, scenario=scenario, observation_height=image_size, observation_width=image_size)
     geometry = env.loop_config.geometry
     depth_unit = getattr(policy.config, "depth_unit", "mm")
@@ -145,7 +158,7 @@ def rollout_forces(
     task: str = "WhiteboardWipe-v0",
     scenario: str | None = None,
     seed: int = 0,
-    image_size: int = 96,
+    image_size: int | None = None,
     device: str = "cpu",
     max_steps: int | None = None,
 ) -> ForceTrace:
@@ -205,7 +218,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--scenario", default="normal", help="a test scenario of the task (SPEC 7)")
     parser.add_argument("--episodes", type=int, default=10, help="episodes, on env seeds SEED, SEED+1, ...")
     parser.add_argument("--seed", type=int, default=1000, help="the first env seed (lerobot-eval's --seed gives the same scenes)")
-    parser.add_argument("--image-size", type=int, default=96, help="camera height and width the policy was trained on")
+    parser.add_argument("--image-size", type=int, default=None,
+                        help="camera height and width (default: the image size of the policy's training dataset)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--max-steps", type=int, default=None, help="end an episode after this many policy steps")
     parser.add_argument("--forces-out", default=None,

@@ -31,13 +31,14 @@ def test_summary_counts_successes_then_the_other_outcomes_most_common_first():
     assert outcome_summary([_trace("success")]) == "1/1 success"
 
 
-def test_cli_rolls_each_seed_and_writes_the_first_force_trace(tmp_path, hf_home, tiny_policy_dir, tiny_policy_image, capsys):
+def test_cli_rolls_each_seed_and_writes_the_first_force_trace(tmp_path, hf_home, tiny_policy_dir, capsys):
     from lerobot_umift.cli import main
 
     policy_dir = tiny_policy_dir
     out = tmp_path / "eval"
+    # no --image-size: the cameras take the size of the policy's training images
     args = ["rollout", str(policy_dir), "--episodes", "2", "--seed", "7", "--max-steps", "2",
-            "--image-size", str(tiny_policy_image), "--forces-out", str(out), "--steps-out", str(out / "steps")]
+            "--forces-out", str(out), "--steps-out", str(out / "steps")]
     assert main(args) == 0
     printed = capsys.readouterr().out.splitlines()
     printed = printed[next(i for i, line in enumerate(printed) if line.startswith("seed ")):]  # after LeRobot's loading message
@@ -56,6 +57,20 @@ def test_cli_rolls_each_seed_and_writes_the_first_force_trace(tmp_path, hf_home,
         assert {"cmd_stiffness_n_per_m", "cmd_grasp_force_n", "left_fz_n", "info_remaining_ink_cm2"} <= set(rows[0])
         assert float(rows[0]["info_remaining_ink_cm2"]) > 1.0  # nothing wiped yet
     assert float(rows[0]["time_s"]) == pytest.approx(trace.time_s[0])  # the same clock as forces.npz
+
+
+def test_the_camera_size_is_read_from_the_policy_s_training_images(tiny_policy_dir, tiny_policy_image):
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.configs.types import FeatureType, PolicyFeature
+
+    from lerobot_umift.evaluation.rollout import trained_image_size
+
+    config = PreTrainedConfig.from_pretrained(tiny_policy_dir)
+    assert tiny_policy_image != 96  # the old fixed default would not pass for it
+    assert trained_image_size(config) == tiny_policy_image
+    config.input_features["observation.images.rgb"] = PolicyFeature(type=FeatureType.VISUAL, shape=(3, 48, 64))
+    with pytest.raises(ValueError, match="48x64 images; the sim cameras are square: pass the image size"):
+        trained_image_size(config)
 
 
 def test_step_row_reads_the_commands_from_the_action_and_the_forces_from_the_state():
