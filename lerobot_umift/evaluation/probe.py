@@ -2,11 +2,15 @@
 
 Two questions a rollout cannot answer: how close are the executed actions to the labels (the fit),
 and which inputs move them (does the policy look at the images, the finger forces, its past poses)?
-For ``samples`` random frames of the dataset, with the same denoising noise throughout:
+For ``samples`` random frames of the dataset (``first_frames``: only among the first frames of each
+episode, where the approach is decided), with the same denoising noise throughout:
 
 - ``executed_position_error_m``: mean distance of the executed reference positions to the labels.
 - ``label_spread_m``: the same distance between the labelled motions (relative to the current
   position) of two different frames; a policy that ignored its observations would score about this.
+- ``label_motion_m`` and ``executed_motion_m``: how far the labelled and the executed reference
+  positions go from the current position. A policy that hedges between demonstrations it cannot
+  tell apart moves much less than the labels.
 - ``sensitivity_m``: for each input group, the mean change of the executed reference positions when
   that input is taken from another frame. The pose history is swapped as motion: the other frame's
   past poses, relative to its current pose, are re-anchored at this frame's current pose.
@@ -36,6 +40,9 @@ class ProbeReport:
     samples: int
     executed_position_error_m: float
     label_spread_m: float
+    label_motion_m: float
+    executed_motion_m: float
+    first_frames: int | None = None  # the frames were drawn among the first this many of each episode
     stiffness_error_n_per_m: float | None = None  # acp only
     spring_force_error_n: float | None = None  # acp only: k * (virtual - reference), what the press asks for
     label_spring_force_n: float | None = None  # acp only: the labels' mean spring force, for scale
@@ -44,10 +51,15 @@ class ProbeReport:
 
     def lines(self) -> list[str]:
         """Human-readable summary."""
+        where = "" if self.first_frames is None else f" among the first {self.first_frames} of each episode"
         out = [
             (
-                f"{self.samples} frames; executed reference position vs label: {1e3 * self.executed_position_error_m:.1f} mm "
+                f"{self.samples} frames{where}; executed reference position vs label: {1e3 * self.executed_position_error_m:.1f} mm "
                 f"(labelled motions of two different frames: {1e3 * self.label_spread_m:.1f} mm)"
+            ),
+            (
+                f"distance from the current position: labels {1e3 * self.label_motion_m:.1f} mm, "
+                f"executed {1e3 * self.executed_motion_m:.1f} mm"
             ),
         ]
         if self.stiffness_error_n_per_m is not None:
@@ -80,8 +92,11 @@ def _reanchored_history(state, permutation):
     return swapped
 
 
-def probe_policy(checkpoint: str | Path, repo_id: str, root: str | Path, samples: int = 32, seed: int = 0) -> ProbeReport:
-    """Measure the fit and input sensitivity of ``checkpoint`` on frames of the dataset at ``root``."""
+def probe_policy(
+    checkpoint: str | Path, repo_id: str, root: str | Path, samples: int = 32, seed: int = 0, first_frames: int | None = None
+) -> ProbeReport:
+    """Measure the fit and input sensitivity of ``checkpoint`` on frames of the dataset at ``root``
+    (with ``first_frames``, only on frames among the first ``first_frames`` of each episode)."""
     import torch
     from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
     from lerobot_policy_acp_umift.pose_ops import spring_force_n
@@ -90,6 +105,8 @@ def probe_policy(checkpoint: str | Path, repo_id: str, root: str | Path, samples
 
     if samples < 2:
         raise ValueError(f"samples must be >= 2 (the label spread compares two frames), got {samples}")
+    if first_frames is not None and first_frames < 1:
+        raise ValueError(f"first_frames must be >= 1 (or None for every frame), got {first_frames}")
     policy, preprocessor, _ = load_policy(checkpoint)
     config = policy.config
     if config.type != "acp_umift":
@@ -115,8 +132,15 @@ def probe_policy(checkpoint: str | Path, repo_id: str, root: str | Path, samples
     delta = {key: [i / meta.fps for i in config.observation_delta_indices] for key in config.input_features}
     delta["action"] = [i / meta.fps for i in config.action_delta_indices]
     dataset = LeRobotDataset(repo_id, root=root, delta_timestamps=delta)
+    candidates = np.arange(len(dataset))
+    if first_frames is not None:
+        episodes = meta.episodes
+        candidates = np.concatenate([
+            np.arange(start, min(start + first_frames, end))
+            for start, end in zip(episodes["dataset_from_index"], episodes["dataset_to_index"], strict=True)
+        ])
     rng = np.random.default_rng(seed)
-    frames = [dataset[int(i)] for i in rng.choice(len(dataset), size=min(samples, len(dataset)), replace=False)]
+    frames = [dataset[int(i)] for i in rng.choice(candidates, size=min(samples, len(candidates)), replace=False)]
     batch = {key: torch.stack([frame[key] for frame in frames]) for key in keys}
     batch = preprocessor(batch)
     n = batch["action"].shape[0]
@@ -148,6 +172,9 @@ def probe_policy(checkpoint: str | Path, repo_id: str, root: str | Path, samples
         samples=n,
         executed_position_error_m=distance(predicted, label),
         label_spread_m=distance(motion[permutation], motion),
+        label_motion_m=float(motion.norm(dim=-1).mean()),
+        executed_motion_m=float((predicted[..., :3] - current).norm(dim=-1).mean()),
+        first_frames=first_frames,
         stiffness_error_n_per_m=float((predicted[..., 18] - label[..., 18]).abs().mean()) if acp else None,
         spring_force_error_n=float((spring_force_n(predicted) - spring_force_n(label)).norm(dim=-1).mean()) if acp else None,
         label_spring_force_n=float(spring_force_n(label).norm(dim=-1).mean()) if acp else None,
@@ -159,7 +186,7 @@ def probe_policy(checkpoint: str | Path, repo_id: str, root: str | Path, samples
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``umift probe-policy``."""
-    report = probe_policy(args.checkpoint, args.repo_id, args.root, args.samples, args.seed)
+    report = probe_policy(args.checkpoint, args.repo_id, args.root, args.samples, args.seed, args.first_frames)
     print("\n".join(report.lines()))
     return 0
 
@@ -172,4 +199,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--root", required=True, help="the dataset's local folder (as given to lerobot-train)")
     parser.add_argument("--samples", type=int, default=32, help="random frames to probe")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--first-frames", type=int, default=None,
+                        help="draw the frames among the first N of each episode only (the approach to the object)")
     parser.set_defaults(func=run)

@@ -143,8 +143,27 @@ def test_probe_policy_reports_fit_and_what_moves_the_actions(datasets, acp_check
     assert report.label_spring_force_n > 0 and np.isfinite(report.spring_force_error_n)
     assert any("spring force" in line for line in report.lines())
     assert any("mm" in line for line in report.lines())
+    assert any(line.startswith("distance from the current position: labels ") for line in report.lines())
     # The same probe twice gives the same figures (fixed frames and noise).
     assert probe_policy(acp_checkpoint, "local/labelled", datasets / "labelled", samples=6) == report
+
+
+def test_probe_policy_first_frames_draws_only_the_start_of_each_episode(datasets, acp_checkpoint):
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+
+    from lerobot_umift.evaluation.probe import probe_policy
+
+    episodes = LeRobotDatasetMetadata("local/labelled", root=datasets / "labelled").episodes
+    # frame 0 of every episode and nothing else: as many samples as episodes, however many are asked for
+    report = probe_policy(acp_checkpoint, "local/labelled", datasets / "labelled", samples=50, first_frames=1)
+    assert report.samples == len(episodes) >= 2 and report.first_frames == 1
+    assert report.lines()[0].startswith(f"{len(episodes)} frames among the first 1 of each episode;")
+    everywhere = probe_policy(acp_checkpoint, "local/labelled", datasets / "labelled", samples=6)
+    assert everywhere.first_frames is None and everywhere.samples == 6
+    for probed in (report, everywhere):
+        assert probed.label_motion_m > 0 and probed.executed_motion_m > 0
+    with pytest.raises(ValueError, match="first_frames must be >= 1"):
+        probe_policy(acp_checkpoint, "local/labelled", datasets / "labelled", samples=6, first_frames=0)
 
 
 def test_probe_policy_on_the_wrong_dataset_names_the_command(datasets, acp_checkpoint):
