@@ -82,12 +82,15 @@ def load_policy(path: str | Path, device: str = "cpu"):
 def trained_image_size(config) -> int:
     """The camera side the policy was trained on: its RGB input feature's (C, H, W) shape, which is the
     recorded dataset's image size (the backbone's own ``image_size`` may differ: it resizes to that)."""
-    feature = config.input_features.get("observation.images.rgb")
+    from lerobot_umift.features import RGB_KEY
+
+    feature = config.input_features.get(RGB_KEY)
     if feature is None:
-        raise ValueError("the policy has no observation.images.rgb input: pass the image size explicitly")
+        raise ValueError(f"the policy has no {RGB_KEY} input: pass the camera size (--image-size)")
     height, width = feature.shape[-2:]
     if height != width:
-        raise ValueError(f"the policy was trained on {height}x{width} images; the sim cameras are square: pass the image size explicitly")
+        raise ValueError(f"the policy was trained on {height}x{width} images; the sim cameras are square: "
+                         "pass the camera size (--image-size)")
     return int(height)
 
 

@@ -69,7 +69,7 @@ def test_the_camera_size_is_read_from_the_policy_s_training_images(tiny_policy_d
     assert tiny_policy_image != 96  # the old fixed default would not pass for it
     assert trained_image_size(config) == tiny_policy_image
     config.input_features["observation.images.rgb"] = PolicyFeature(type=FeatureType.VISUAL, shape=(3, 48, 64))
-    with pytest.raises(ValueError, match="48x64 images; the sim cameras are square: pass the image size"):
+    with pytest.raises(ValueError, match=r"48x64 images; the sim cameras are square: pass the camera size \(--image-size\)"):
         trained_image_size(config)
 
 
