@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_umift.features import RGB_KEY
 from lerobot_umift.sim.outcome import (
     ENDED_WITHOUT_SUCCESS,
     SAFETY_STOP,
@@ -82,8 +83,6 @@ def load_policy(path: str | Path, device: str = "cpu"):
 def trained_image_size(config) -> int:
     """The camera side the policy was trained on: its RGB input feature's (C, H, W) shape, which is the
     recorded dataset's image size (the backbone's own ``image_size`` may differ: it resizes to that)."""
-    from lerobot_umift.features import RGB_KEY
-
     feature = config.input_features.get(RGB_KEY)
     if feature is None:
         raise ValueError(f"the policy has no {RGB_KEY} input: pass the camera size (--image-size)")

@@ -53,4 +53,3 @@ def make_acp_umift_pre_post_processors(
         input_steps=[steps.rename_observations, steps.add_batch_dim, steps.to_device, normalize],
         output_steps=[unnormalize, steps.to_cpu],
     )
-
