@@ -17,8 +17,10 @@ from lerobot_umift.sim.tasks.skewer import (
     MAX_ROTATION_DEG,
     SCENARIO_GEOMETRY,
     SLICE_RADIUS_M,
+    SPIKE_RADIUS_M,
     START_HEIGHT_ABOVE_TIP_M,
     SkewerZucchiniTask,
+    is_face_contact,
 )
 
 TASK = "SkewerZucchini-v0"
@@ -94,12 +96,57 @@ def test_puncture_only_above_the_threshold_force():
     assert 0.6 * threshold < below["max_spike_force_n"] < threshold
     above = run_expert(env, seed=3, push_margin_range_n=(6.0, 6.0))
     assert above["punctured"] and above["is_success"]
-    assert above["max_spike_force_n"] >= threshold
+    assert above["max_spike_force_n"] >= threshold and above["max_face_force_n"] >= threshold  # the tip on the face
     env.close()
 
 
+def test_only_contacts_on_the_bottom_face_inside_the_rim_are_face_contacts():
+    t = 0.01
+    assert is_face_contact(np.array([0.0, 0.0, -t / 2]), t)
+    assert is_face_contact(np.array([SLICE_RADIUS_M - SPIKE_RADIUS_M - 1e-4, 0.0, -t / 2]), t)
+    assert not is_face_contact(np.array([SLICE_RADIUS_M - SPIKE_RADIUS_M + 1e-4, 0.0, -t / 2]), t)  # the tip would break out
+    assert not is_face_contact(np.array([0.0, SLICE_RADIUS_M, 0.0]), t)  # the rim, at mid-height
+    assert not is_face_contact(np.array([0.0, 0.0, t / 2]), t)  # the top face
+
+
+def _move_slice(env, goal, steps, stiffness=3000.0, push=(0.0, 0.0, 0.0)):
+    """Servo the held slice's centre to ``goal`` in ``steps`` env steps, the virtual target ``push`` past it."""
+    start = env.backend.tcp_pose()
+    delta = goal - env.privileged_state()["world_T_slice"][:3, 3]
+    info = {}
+    for k in range(1, steps + 1):
+        reference = start.copy()
+        reference[:3, 3] += delta * k / steps
+        virtual = reference.copy()
+        virtual[:3, 3] += push
+        _, _, terminated, truncated, info = env.step(acp_action(reference, virtual, stiffness, 0.038, 15.0))
+        if terminated or truncated:
+            break
+    return info
+
+
+def test_pressing_the_rim_on_the_shaft_beside_the_spike_does_not_skewer(skewer_env):
+    """A slice brought down beside the spike and pushed sideways into its shaft, past the puncture force."""
+    env = skewer_env
+    env.reset(seed=2)
+    task = env.task_impl
+    pose = env.backend.tcp_pose()
+    for _ in range(5):  # squeeze: the hand-over
+        env.step(acp_action(pose, pose, 3000.0, 0.038, 15.0))
+    centre_z = task.spike_tip[2] - 0.025 + task.geometry.thickness_m / 2  # the bottom face 25 mm below the tip
+    beside = np.array([task.spike_tip[0] + 0.030, task.spike_tip[1], centre_z])
+    _move_slice(env, np.array([beside[0], beside[1], env.privileged_state()["world_T_slice"][2, 3]]), 10)
+    info = _move_slice(env, beside, 10)
+    assert info["max_spike_force_n"] == 0.0 and info["slice_bottom_above_tip_m"] < -0.02  # below the tip, not touching
+    info = _move_slice(env, beside - [0.012, 0.0, 0.0], 10, stiffness=2000.0, push=np.array([-0.02, 0.0, 0.0]))
+    assert info["max_spike_force_n"] > SCENARIO_GEOMETRY["normal"].puncture_force_n  # the rim pressed hard on the shaft
+    assert info["max_face_force_n"] == 0.0
+    assert not info["punctured"] and not info["is_success"]
+    assert info["slice_axis_offset_m"] > SLICE_RADIUS_M  # pushed aside, still beside the spike
+
+
 def test_thicker_slice_needs_more_force_than_normal():
-    push = dict(push_margin_range_n=(3.0, 3.0))  # 18 N: enough for 1 cm, not for 2 cm (22 N)
+    push = {"push_margin_range_n": (3.0, 3.0)}  # 18 N: enough for 1 cm, not for 2 cm (22 N)
     normal = UmiftEnv(TASK, scenario="normal", cameras=False)
     thicker = UmiftEnv(TASK, scenario="thicker", cameras=False)
     assert run_expert(normal, seed=4, **push)["punctured"]
@@ -153,7 +200,7 @@ def test_same_seed_same_episode_different_seed_different_episode(skewer_env):
 
     a, tip_a = rollout(7)
     b, tip_b = rollout(7)
-    c, tip_c = rollout(8)
+    _, tip_c = rollout(8)
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(tip_a, tip_b)
     assert not np.allclose(tip_a, tip_c)

@@ -8,11 +8,14 @@ pad friction holds it (a free body, ``condim`` 4 with torsional friction, so the
 rotation about the grasp axis only as much as the squeeze allows).
 
 Puncture (all in the physics, gated by a hook): the spike's tip is a real contact until the
-spike-to-slice normal force passes the scenario's threshold; then that contact is switched off
-and a ``connect`` constraint ties the slice at the pierced point to a carriage on a slide joint
-along the spike, whose ``frictionloss`` (a constant cutting force) and damping resist the slide.
+normal force it presses into the slice's bottom face passes the scenario's threshold; then that
+contact is switched off and a ``connect`` constraint ties the slice at the pierced point to a
+carriage on a slide joint along the spike, whose ``frictionloss`` (a constant cutting force) and
+damping resist the slide.
 Both forces act on the slice and reach the pads as shear, so a weak grasp slips up the pads or
-rotates about the grasp axis.
+rotates about the grasp axis. Only contacts on the face count towards the threshold, at least a
+spike radius inside the rim (:func:`is_face_contact`): a slice that comes down beside the spike and
+presses its rim on the shaft, or on the tip from the side, is pushed aside, never skewered.
 
 Success: the slice slides :data:`EXIT_MARGIN_M` past its thickness down the spike (the tip shows
 on top) with less than :data:`MAX_ROTATION_DEG` of rotation relative to the fingers. Slip
@@ -69,7 +72,7 @@ class SkewerGeometry:
 
     Args:
         thickness_m: slice thickness.
-        puncture_force_n: spike-to-slice normal force that breaks the skin.
+        puncture_force_n: normal force of the tip(s) on the bottom face that breaks the skin.
         cutting_force_n: constant resistance of the flesh while it slides down (carriage friction loss).
         cutting_damping_ns_per_m: viscous part of the cutting resistance.
         skin_rgb, flesh_rgb: colours (the flesh shows on the faces, the skin on the rim).
@@ -91,6 +94,16 @@ SCENARIO_GEOMETRY = {
     "thicker": SkewerGeometry(thickness_m=0.02, puncture_force_n=22.0, cutting_force_n=8.0),
     "fork": SkewerGeometry(puncture_force_n=22.0, cutting_force_n=8.0, fork=True),
 }
+
+
+def is_face_contact(contact_in_slice_m: np.ndarray, thickness_m: float) -> bool:
+    """Whether a contact point (slice frame: origin at the centre, z along the axis) is on the bottom face.
+
+    The face of a tine's puncture: below the slice's mid-plane and at least a spike radius inside the
+    rim, so the whole tip presses into flesh. Anything else (the rim, the top) is a side contact.
+    """
+    x, y, z = (float(v) for v in contact_in_slice_m)
+    return z < -0.25 * thickness_m and math.hypot(x, y) <= SLICE_RADIUS_M - SPIKE_RADIUS_M
 
 
 def rotation_angle_deg(rotation: np.ndarray) -> float:
@@ -195,6 +208,7 @@ class SkewerZucchiniTask(Task):
         self.handed_over = False
         self.spike_force_n = 0.0
         self.max_spike_force_n = 0.0
+        self.max_face_force_n = 0.0
         self.pad_forces_n = np.zeros(2)
         self.slice_in_tcp0: np.ndarray | None = None
         self.slip_m = 0.0
@@ -249,39 +263,44 @@ class SkewerZucchiniTask(Task):
         self._armed = True
 
     # ---- physics-rate observation ----
-    def _contact_forces(self) -> tuple[float, np.ndarray]:
-        """(spike-to-slice normal force, per-pad normal force on the slice) of the current step."""
+    def _contact_forces(self) -> tuple[float, float, np.ndarray]:
+        """(spike-to-slice normal force, the part of it on the bottom face, per-pad normal force on the slice) now."""
         sim = self.sim
         data = sim.data
         ncon = data.ncon
         pads = np.zeros(2)
         if ncon == 0:
-            return 0.0, pads
+            return 0.0, 0.0, pads
         geoms = data.contact.geom[:ncon]
         active = data.contact.efc_address[:ncon] >= 0
         with_slice = active & ((geoms[:, 0] == self.slice_geom) | (geoms[:, 1] == self.slice_geom))
-        spike = 0.0
+        spike = face = 0.0
         for i in np.flatnonzero(with_slice):
             other = geoms[i, 1] if geoms[i, 0] == self.slice_geom else geoms[i, 0]
             if other in self.spike_geoms:
                 mujoco.mj_contactForce(sim.model, data, int(i), self._force)
                 spike += self._force[0]
+                world_R_slice = data.xmat[self.slice_body].reshape(3, 3)
+                in_slice = world_R_slice.T @ (data.contact.pos[i] - data.xpos[self.slice_body])
+                if is_face_contact(in_slice, self.geometry.thickness_m):
+                    face += self._force[0]
             elif other == sim.pad_geom_ids[0] or other == sim.pad_geom_ids[1]:
                 mujoco.mj_contactForce(sim.model, data, int(i), self._force)
                 pads[0 if other == sim.pad_geom_ids[0] else 1] += self._force[0]
-        return spike, pads
+        return spike, face, pads
 
     def _on_step(self) -> None:
         sim = self.sim
         data = sim.data
-        spike, pads = self._contact_forces()
+        spike, face, pads = self._contact_forces()
         self.spike_force_n = spike
         self.max_spike_force_n = max(self.max_spike_force_n, spike)
+        self.max_face_force_n = max(self.max_face_force_n, face)
         self.pad_forces_n = pads
         if self._armed and not self.handed_over and (pads.min() >= HANDOVER_FORCE_N or data.time - self._start_time_s > HANDOVER_TIMEOUT_S):
             data.eq_active[self.handover_eq] = False
             self.handed_over = True
-        if not self.punctured and spike > self.geometry.puncture_force_n:
+        if not self.punctured and face > self.geometry.puncture_force_n:
             self._puncture()
 
     def _puncture(self) -> None:
@@ -350,6 +369,7 @@ class SkewerZucchiniTask(Task):
             "penetration_m": depth,
             "spike_force_n": self.spike_force_n,
             "max_spike_force_n": self.max_spike_force_n,
+            "max_face_force_n": self.max_face_force_n,
             "slice_slip_m": self.slip_m,
             "slice_rotation_deg": self.rotation_deg,
             "max_slice_rotation_deg": self.max_rotation_deg,
