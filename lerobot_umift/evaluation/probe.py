@@ -11,6 +11,10 @@ episode, where the approach is decided), with the same denoising noise throughou
 - ``label_motion_m`` and ``executed_motion_m``: how far the labelled and the executed reference
   positions go from the current position. A policy that hedges between demonstrations it cannot
   tell apart moves much less than the labels.
+- ``axis_fit``: per axis (world x, y, z), the least-squares slope and the correlation of the
+  executed chunk's end against the label chunk's end, both relative to the current position
+  (:func:`axis_fit`). A slope near 0 on one axis means the policy leaves that part of the motion
+  out, which the single distance above can hide.
 - ``sensitivity_m``: for each input group, the mean change of the executed reference positions when
   that input is taken from another frame. The pose history is swapped as motion: the other frame's
   past poses, relative to its current pose, are re-anchored at this frame's current pose.
@@ -48,6 +52,7 @@ class ProbeReport:
     label_spring_force_n: float | None = None  # acp only: the labels' mean spring force, for scale
     grasp_force_error_n: float | None = None  # acp and dp_force
     sensitivity_m: dict[str, float] = field(default_factory=dict)
+    axis_fit: tuple[tuple[float | None, float | None], ...] = ()  # (slope, correlation) for x, y, z; see axis_fit()
 
     def lines(self) -> list[str]:
         """Human-readable summary."""
@@ -62,6 +67,12 @@ class ProbeReport:
                 f"executed {1e3 * self.executed_motion_m:.1f} mm"
             ),
         ]
+        if self.axis_fit:
+            def shown(value: float | None) -> str:
+                return "n/a" if value is None else f"{value:.2f}"
+
+            fits = ", ".join(f"{axis} {shown(slope)} (r {shown(r)})" for axis, (slope, r) in zip("xyz", self.axis_fit, strict=True))
+            out.append(f"executed motion vs labelled, per axis, slope (correlation): {fits}")
         if self.stiffness_error_n_per_m is not None:
             out.append(f"executed stiffness vs label: {self.stiffness_error_n_per_m:.0f} N/m")
         if self.spring_force_error_n is not None:
@@ -74,6 +85,29 @@ class ProbeReport:
         for name, change in self.sensitivity_m.items():
             out.append(f"taking the {name} from another frame moves the executed positions by {1e3 * change:.1f} mm")
         return out
+
+
+def axis_fit(labelled: np.ndarray, executed: np.ndarray) -> tuple[tuple[float | None, float | None], ...]:
+    """Per column of two (N, D) motion arrays: (least-squares slope of executed on labelled, correlation).
+
+    Undefined values are None (so reports compare equal): both, for a column whose labels do not
+    vary; the correlation, for one whose executed values do not vary (its slope is then 0).
+    """
+    labelled = np.asarray(labelled, dtype=float)
+    executed = np.asarray(executed, dtype=float)
+    if labelled.shape != executed.shape or labelled.ndim != 2:
+        raise ValueError(f"axis_fit needs two (N, D) arrays of one shape, got {labelled.shape} and {executed.shape}")
+    out: list[tuple[float | None, float | None]] = []
+    for a, b in zip(labelled.T, executed.T, strict=True):
+        if np.ptp(a) == 0:
+            out.append((None, None))
+            continue
+        if np.ptp(b) == 0:
+            out.append((0.0, None))
+            continue
+        da, db = a - a.mean(), b - b.mean()
+        out.append((float(da @ db / (da @ da)), float(da @ db / np.sqrt((da @ da) * (db @ db)))))
+    return tuple(out)
 
 
 def _reanchored_history(state, permutation):
@@ -181,6 +215,7 @@ def probe_policy(
         # only dp may train on the 10-D position action; the shape check above holds the rest to 21-D
         grasp_force_error_n=float((predicted[..., 20] - label[..., 20]).abs().mean()) if config.variant != "dp" else None,
         sensitivity_m=sensitivity,
+        axis_fit=axis_fit(motion[:, -1].numpy(), (predicted[:, -1, :3] - current[:, 0]).numpy()),
     )
 
 

@@ -144,6 +144,8 @@ def test_probe_policy_reports_fit_and_what_moves_the_actions(datasets, acp_check
     assert any("spring force" in line for line in report.lines())
     assert any("mm" in line for line in report.lines())
     assert any(line.startswith("distance from the current position: labels ") for line in report.lines())
+    assert len(report.axis_fit) == 3 and any(slope is not None and np.isfinite(slope) for slope, _ in report.axis_fit)
+    assert any(line.startswith("executed motion vs labelled, per axis") and " z " in line for line in report.lines())
     # The same probe twice gives the same figures (fixed frames and noise).
     assert probe_policy(acp_checkpoint, "local/labelled", datasets / "labelled", samples=6) == report
 
