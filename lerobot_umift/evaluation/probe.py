@@ -11,7 +11,7 @@ episode, where the approach is decided), with the same denoising noise throughou
 - ``label_motion_m`` and ``executed_motion_m``: how far the labelled and the executed reference
   positions go from the current position. A policy that hedges between demonstrations it cannot
   tell apart moves much less than the labels.
-- ``axis_fit``: per axis (world x, y, z), the least-squares slope and the correlation of the
+- ``axis_fit``: per axis of the dataset's poses (x, y, z), the least-squares slope and the correlation of the
   executed chunk's end against the label chunk's end, both relative to the current position
   (:func:`axis_fit`). A slope near 0 on one axis means the policy leaves that part of the motion
   out, which the single distance above can hide.
@@ -35,6 +35,10 @@ from lerobot_umift import features as F
 IMAGES = "images"
 POSE_HISTORY = "pose history"
 WRENCH = "wrench window"
+
+
+def _shown(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.2f}"
 
 
 @dataclass(frozen=True)
@@ -68,10 +72,9 @@ class ProbeReport:
             ),
         ]
         if self.axis_fit:
-            def shown(value: float | None) -> str:
-                return "n/a" if value is None else f"{value:.2f}"
-
-            fits = ", ".join(f"{axis} {shown(slope)} (r {shown(r)})" for axis, (slope, r) in zip("xyz", self.axis_fit, strict=True))
+            fits = ", ".join(
+                f"{axis} {_shown(slope)} (r {_shown(r)})" for axis, (slope, r) in zip("xyz", self.axis_fit, strict=True)
+            )
             out.append(f"executed motion vs labelled, per axis, slope (correlation): {fits}")
         if self.stiffness_error_n_per_m is not None:
             out.append(f"executed stiffness vs label: {self.stiffness_error_n_per_m:.0f} N/m")
