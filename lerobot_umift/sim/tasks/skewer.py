@@ -275,13 +275,14 @@ class SkewerZucchiniTask(Task):
         active = data.contact.efc_address[:ncon] >= 0
         with_slice = active & ((geoms[:, 0] == self.slice_geom) | (geoms[:, 1] == self.slice_geom))
         spike = face = 0.0
+        world_R_slice = data.xmat[self.slice_body].reshape(3, 3)  # views: the slice pose of this step, read once
+        slice_centre = data.xpos[self.slice_body]
         for i in np.flatnonzero(with_slice):
             other = geoms[i, 1] if geoms[i, 0] == self.slice_geom else geoms[i, 0]
             if other in self.spike_geoms:
                 mujoco.mj_contactForce(sim.model, data, int(i), self._force)
                 spike += self._force[0]
-                world_R_slice = data.xmat[self.slice_body].reshape(3, 3)
-                in_slice = world_R_slice.T @ (data.contact.pos[i] - data.xpos[self.slice_body])
+                in_slice = world_R_slice.T @ (data.contact.pos[i] - slice_centre)
                 if is_face_contact(in_slice, self.geometry.thickness_m):
                     face += self._force[0]
             elif other == sim.pad_geom_ids[0] or other == sim.pad_geom_ids[1]:
