@@ -204,13 +204,14 @@ def probe_policy(
     # The spread compares motions, not places: each label chunk relative to its own current position.
     current = batch["observation.state"][:, -1:, :3].float()
     motion = label[..., :3] - current
+    executed_motion = predicted[..., :3] - current
 
     return ProbeReport(
         samples=n,
         executed_position_error_m=distance(predicted, label),
         label_spread_m=distance(motion[permutation], motion),
         label_motion_m=float(motion.norm(dim=-1).mean()),
-        executed_motion_m=float((predicted[..., :3] - current).norm(dim=-1).mean()),
+        executed_motion_m=float(executed_motion.norm(dim=-1).mean()),
         first_frames=first_frames,
         stiffness_error_n_per_m=float((predicted[..., 18] - label[..., 18]).abs().mean()) if acp else None,
         spring_force_error_n=float((spring_force_n(predicted) - spring_force_n(label)).norm(dim=-1).mean()) if acp else None,
@@ -218,7 +219,7 @@ def probe_policy(
         # only dp may train on the 10-D position action; the shape check above holds the rest to 21-D
         grasp_force_error_n=float((predicted[..., 20] - label[..., 20]).abs().mean()) if config.variant != "dp" else None,
         sensitivity_m=sensitivity,
-        axis_fit=axis_fit(motion[:, -1].numpy(), (predicted[:, -1, :3] - current[:, 0]).numpy()),
+        axis_fit=axis_fit(motion[:, -1].numpy(), executed_motion[:, -1].numpy()),
     )
 
 
