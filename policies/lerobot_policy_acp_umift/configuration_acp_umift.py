@@ -97,6 +97,10 @@ class AcpUmiftConfig(PreTrainedConfig):
             the conditional 1-D UNet (LeRobot's ``DiffusionConditionalUnet1d``).
         num_train_timesteps, beta_schedule, prediction_type, clip_sample, clip_sample_range,
             num_inference_steps: the DDIM scheduler (50, squaredcos_cap_v2, epsilon, 16 steps).
+        reference_loss_weight: weight of the reference pose's 9 dimensions in the denoising loss,
+            every other dimension weighing 1 (the loss stays a weighted mean). 1 is the paper's
+            plain mean. The ``acp`` head predicts 21 dimensions, of which the reference positions
+            are 3, against 3 of 11 for ``dp_force``; 4 gives them about the share they have there.
         stiff_n_per_m: stiffness the baselines emit (the stiff end of the label range).
         k_min_n_per_m, k_max_n_per_m: range stiffness outputs are clipped to.
         fallback_position_range_m: +- range of relative positions used for normalisation when the
@@ -166,6 +170,7 @@ class AcpUmiftConfig(PreTrainedConfig):
     clip_sample_range: float = 1.0
     num_inference_steps: int = 16
     do_mask_loss_for_padding: bool = False
+    reference_loss_weight: float = 1.0
 
     stiff_n_per_m: float = K_MAX_N_PER_M
     k_min_n_per_m: float = K_MIN_N_PER_M
@@ -240,6 +245,11 @@ class AcpUmiftConfig(PreTrainedConfig):
             raise ValueError(f"AcpUmiftConfig.crop_ratio must be in (0, 1], got {self.crop_ratio}")
         if self.depth_clip_m <= 0:
             raise ValueError(f"AcpUmiftConfig.depth_clip_m must be positive, got {self.depth_clip_m}")
+        if self.reference_loss_weight <= 0:
+            raise ValueError(
+                f"AcpUmiftConfig.reference_loss_weight must be positive, got {self.reference_loss_weight}: "
+                "use 1 for the paper's plain mean over the action dimensions"
+            )
         if self.prediction_type not in ("epsilon", "sample"):
             raise ValueError(f"AcpUmiftConfig.prediction_type must be 'epsilon' or 'sample', got {self.prediction_type!r}")
         if not 1 <= self.num_inference_steps <= self.num_train_timesteps:

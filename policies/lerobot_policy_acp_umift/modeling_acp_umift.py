@@ -109,6 +109,14 @@ def action_normalizer(config: AcpUmiftConfig) -> MinMaxNormalizer:
     return MinMaxNormalizer(_dimension_kinds(config.model_action_names), _fallback_bounds(config))
 
 
+def action_loss_weights(config: AcpUmiftConfig) -> Tensor:
+    """Per model-space action dimension weights of the denoising loss, with mean 1 (so a weighted mean)."""
+    weights = torch.tensor(
+        [config.reference_loss_weight if name in UF.REFERENCE_POSE_NAMES else 1.0 for name in config.model_action_names]
+    )
+    return weights / weights.mean()
+
+
 def pose_history_normalizer(config: AcpUmiftConfig) -> MinMaxNormalizer:
     """The past poses' normaliser (relative to the current pose; positions min-max, rotation rows as they are).
 
@@ -331,6 +339,7 @@ class AcpUmiftModel(nn.Module):
         )
         self.obs_proj = nn.Linear(n_tokens * config.d_model, config.obs_feature_dim)
         self.action_normalizer = action_normalizer(config)
+        self.register_buffer("loss_weights", action_loss_weights(config), persistent=False)
         self.pose_history_normalizer = pose_history_normalizer(config)
         unet_settings = _UnetSettings(
             action_feature=PolicyFeature(type=FeatureType.ACTION, shape=(self.action_dim,)),
@@ -399,7 +408,7 @@ class AcpUmiftModel(nn.Module):
         with self._unet_precision(target.device.type):
             prediction = self.unet(noisy, timesteps, global_cond=global_cond).float()
         truth = noise if self.config.prediction_type == "epsilon" else target
-        loss = F.mse_loss(prediction, truth, reduction="none")
+        loss = F.mse_loss(prediction, truth, reduction="none") * self.loss_weights
         if self.config.do_mask_loss_for_padding and "action_is_pad" in batch:
             mask = (~batch["action_is_pad"]).unsqueeze(-1)
             return (loss * mask).sum() / (mask.sum() * loss.shape[-1]).clamp_min(1)

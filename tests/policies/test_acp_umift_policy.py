@@ -69,6 +69,25 @@ def test_loss_decreases_on_a_fixed_batch(prediction_type):
     assert np.mean(losses[-5:]) < np.mean(losses[:5])
 
 
+def test_reference_loss_weight_weighs_the_reference_dimensions_in_a_weighted_mean():
+    """loss(w) = (w * S_ref + S_other) / (9 w + n_other): two weights fix both sums, a third must agree."""
+    batch = make_batch(batch_size=4)
+
+    def loss_at(weight):
+        policy = _policy(prediction_type="sample", use_ema=False, reference_loss_weight=weight)  # the same init each time
+        policy.train()
+        torch.manual_seed(3)  # the same noise, timesteps and augmentation for every weight
+        with torch.no_grad():
+            return policy.forward(batch)[0].item()
+
+    n_ref, n_other = 9, F.ACP_ACTION_DIM - 9
+    sums = [loss_at(1.0) * (n_ref + n_other), loss_at(4.0) * (4 * n_ref + n_other)]
+    s_ref, s_other = np.linalg.solve([[1, 1], [4, 1]], sums)
+    assert s_ref > 0 and s_other > 0
+    assert loss_at(10.0) == pytest.approx((10 * s_ref + s_other) / (10 * n_ref + n_other), rel=1e-4)
+    assert loss_at(10.0) != pytest.approx(loss_at(1.0), rel=1e-3)  # the weight changes the loss
+
+
 @pytest.mark.parametrize("encoding", ["pose", "spring_force"])
 def test_sample_prediction_denoises_to_the_fitted_chunk(encoding):
     """With the clean chunk as target, a policy fitted to one batch generates that batch's executed actions."""
@@ -296,7 +315,8 @@ def test_mismatched_features_fail_at_construction():
      ({"action_lead_steps": -1}, "action_lead_steps"), ({"n_action_steps": 19}, "action_lead_steps"),
      ({"drop_n_last_frames": -1}, "drop_n_last_frames"), ({"vision_pool": "max"}, "vision_pool"),
      ({"spatial_softmax_keypoints": 0}, "spatial_softmax_keypoints"), ({"optimizer_backbone_lr": 0.0}, "optimizer_backbone_lr"),
-     ({"virtual_target_encoding": "offset"}, "virtual_target_encoding")],
+     ({"virtual_target_encoding": "offset"}, "virtual_target_encoding"),
+     ({"reference_loss_weight": 0.0}, "reference_loss_weight")],
 )
 def test_bad_config_names_the_field(kwargs, field):
     from lerobot_policy_acp_umift import AcpUmiftConfig
