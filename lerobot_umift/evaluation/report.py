@@ -9,6 +9,9 @@ The in-the-wild study (SPEC 7) is told apart by two optional keys of ``umift_run
 ``"scene"`` (the surroundings it was evaluated in, default ``lab``) and ``"training_data"`` (what
 the policy was trained on, default ``lab``). Runs in the lab scene on lab data fill the paper's
 per-task tables; every other run goes to the in-the-wild table, one row per training data.
+
+Several runs of one policy on one scenario (``lerobot-eval`` at two ``--seed`` values into two
+folders, say) are pooled: their episodes and successes add up (:func:`pool_runs`).
 """
 
 from __future__ import annotations
@@ -106,6 +109,23 @@ def find_runs(paths: list[str | Path]) -> list[EvalRun]:
     if not runs:
         raise ReportError(f"no eval_info.json under {', '.join(map(str, paths))}: run lerobot-eval with --output_dir inside them")
     return runs
+
+
+def pool_runs(runs: list[EvalRun]) -> list[EvalRun]:
+    """One run per (policy, task, scenario, scene, training data), episodes and successes summed.
+
+    The pooled run keeps the first folder with a force trace (else the first folder) and the first video.
+    """
+    groups: dict[tuple[str, str, str, str, str], list[EvalRun]] = defaultdict(list)
+    for run in runs:
+        groups[(run.policy, run.task, run.scenario, run.scene, run.training_data)].append(run)
+    pooled = []
+    for (policy, task, scenario, scene, training_data), members in groups.items():
+        folder = next((run.folder for run in members if run.forces is not None), members[0].folder)
+        video = next((run.video for run in members if run.video), None)
+        successes, episodes = sum(run.successes for run in members), sum(run.episodes for run in members)
+        pooled.append(EvalRun(folder, policy, task, scenario, successes, episodes, video, scene, training_data))
+    return pooled
 
 
 def _scenarios(task: str, runs: list[EvalRun]) -> list[str]:
@@ -284,7 +304,7 @@ def force_plot(runs: list[EvalRun], path: Path) -> Path | None:
 
 def write_report(paths: list[str | Path], output: str | Path) -> tuple[Path, str]:
     """Write results.md (+ success.png, forces_<task>.png) into ``output``; returns (markdown path, markdown)."""
-    all_runs = find_runs(paths)
+    all_runs = pool_runs(find_runs(paths))
     runs = [run for run in all_runs if run.in_lab]
     wild = [run for run in all_runs if not run.in_lab]
     output = Path(output)

@@ -56,6 +56,17 @@ def test_tables_follow_the_paper_layout_and_the_wild_study_is_separate(tmp_path,
     assert (tmp_path / "report" / "success.png").stat().st_size > 5_000
 
 
+def test_runs_of_one_policy_and_scenario_in_several_folders_are_pooled(tmp_path):
+    """Two eval seeds written to two folders count as one run of all their episodes."""
+    task = "SkewerZucchini-v0"
+    _eval_output(tmp_path / "seed1000" / task / "acp" / "normal", 1, 10)
+    _eval_output(tmp_path / "seed2000" / task / "acp" / "normal", 5, 20)
+    _eval_output(tmp_path / "seed2000" / task / "acp" / "fork", 2, 20)
+    _, markdown = write_report([tmp_path / "seed1000", tmp_path / "seed2000"], tmp_path / "report")
+    assert "| ACP | 6/30 | 2/20 | 16 % | 80 % |" in markdown
+    assert "ACP 16 % (" in markdown
+
+
 def test_a_folder_without_eval_outputs_or_with_a_bad_label_is_refused(tmp_path):
     with pytest.raises(ReportError, match="lerobot-eval"):
         write_report([tmp_path], tmp_path / "report")
