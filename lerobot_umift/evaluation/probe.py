@@ -136,6 +136,7 @@ def probe_policy(
     (with ``first_frames``, only on frames among the first ``first_frames`` of each episode)."""
     import torch
     from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
+    from lerobot_policy_acp_umift.modeling_acp_umift import with_time_axis
     from lerobot_policy_acp_umift.pose_ops import spring_force_n
 
     from lerobot_umift.evaluation.rollout import load_policy
@@ -179,7 +180,7 @@ def probe_policy(
     rng = np.random.default_rng(seed)
     frames = [dataset[int(i)] for i in rng.choice(candidates, size=min(samples, len(candidates)), replace=False)]
     batch = {key: torch.stack([frame[key] for frame in frames]) for key in keys}
-    batch = preprocessor(batch)
+    batch = with_time_axis(preprocessor(batch))  # LeRobot drops the time axis of a single observation step
     n = batch["action"].shape[0]
     noise = torch.randn(n, config.horizon, len(config.model_action_names), generator=torch.Generator().manual_seed(seed))
     start = config.n_obs_steps - 1 + config.action_lead_steps

@@ -459,7 +459,7 @@ class AcpUmiftModel(nn.Module):
             )
 
 
-def _with_time_axis(batch: dict[str, Tensor]) -> dict[str, Tensor]:
+def with_time_axis(batch: dict[str, Tensor]) -> dict[str, Tensor]:
     """Give single-step observations a time axis: (B, ...) -> (B, 1, ...)."""
     ndim = {OBS_STATE: 3, UF.RGB_KEY: 5, UF.DEPTH_KEY: 5, UF.WRENCH_WINDOW_KEY: 4}
     return {k: (v.unsqueeze(1) if k in ndim and v.ndim == ndim[k] - 1 else v) for k, v in batch.items()}
@@ -565,7 +565,7 @@ class AcpUmiftPolicy(PreTrainedPolicy):
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """Diffusion (epsilon) loss on a training batch."""
-        loss = self.model.compute_loss(_with_time_axis(batch))
+        loss = self.model.compute_loss(with_time_axis(batch))
         return loss, {"loss": loss.item()}
 
     @torch.no_grad()
@@ -574,7 +574,7 @@ class AcpUmiftPolicy(PreTrainedPolicy):
         if any(len(q) for k, q in self._queues.items() if k != ACTION):
             obs = {k: torch.stack(list(q), dim=1) for k, q in self._queues.items() if k != ACTION}
         else:
-            obs = _with_time_axis({k: batch[k] for k in self._queues if k in batch})
+            obs = with_time_axis({k: batch[k] for k in self._queues if k in batch})
             if obs[OBS_STATE].shape[1] != self.config.n_obs_steps:
                 raise ValueError(
                     f"predict_action_chunk needs {self.config.n_obs_steps} observation steps, got {obs[OBS_STATE].shape[1]}"

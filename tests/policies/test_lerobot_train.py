@@ -150,6 +150,14 @@ def test_probe_policy_reports_fit_and_what_moves_the_actions(datasets, acp_check
     assert probe_policy(acp_checkpoint, "local/labelled", datasets / "labelled", samples=6) == report
 
 
+def test_probe_policy_reads_a_checkpoint_with_one_observation_step(datasets, tmp_path):
+    from lerobot_umift.evaluation.probe import probe_policy
+
+    checkpoint = _train(tmp_path, datasets / "labelled", "local/labelled", n_obs_steps=1)
+    report = probe_policy(checkpoint, "local/labelled", datasets / "labelled", samples=4)
+    assert report.samples == 4 and np.isfinite(report.executed_position_error_m)
+
+
 def test_probe_policy_first_frames_draws_only_the_start_of_each_episode(datasets, acp_checkpoint):
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 
