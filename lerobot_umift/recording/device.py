@@ -37,6 +37,9 @@ class HandheldSourceSettings:
         phone_host, phone_port, phone_token: the phone receiver's bind address and shared token (``live``).
         phone_clock_offset_s: laptop time minus phone time (``live``; 0 when the phone is NTP-synchronised).
         width_calibration: ArUco width calibration JSON (``live``); without it the phone must send ``width`` events.
+        coinft_frame_timeout_s: a CoinFT that sends no frame this long stops the recording as silent
+            (``live``; the reader's 0.4 s default suits the real sensor's 360 Hz). Raise it on a machine
+            too loaded to read the port in time.
     """
 
     source: str = "replay"
@@ -53,6 +56,7 @@ class HandheldSourceSettings:
     phone_token: str | None = None
     phone_clock_offset_s: float = 0.0
     width_calibration: str | None = None
+    coinft_frame_timeout_s: float = 0.4
 
     def __post_init__(self) -> None:
         if self.source not in SOURCES:
@@ -65,6 +69,11 @@ class HandheldSourceSettings:
             raise ValueError(f"replay_speed must be positive, got {self.replay_speed}")
         if self.fps <= 0 or self.image_height <= 0 or self.image_width <= 0:
             raise ValueError("fps, image_height and image_width must be positive")
+        if not self.coinft_frame_timeout_s > 0:
+            raise ValueError(
+                f"coinft_frame_timeout_s must be positive (seconds of CoinFT silence before the recording stops), "
+                f"got {self.coinft_frame_timeout_s}"
+            )
 
 
 class HandheldDevice:

@@ -30,7 +30,10 @@ class LiveSource:
         self.assembler = assembler
         self.poll_s = poll_s
         config = coinft_config or CoinFTReaderConfig(
-            port=settings.coinft_port, left_calibration=settings.left_calibration, right_calibration=settings.right_calibration
+            port=settings.coinft_port,
+            left_calibration=settings.left_calibration,
+            right_calibration=settings.right_calibration,
+            frame_timeout_s=settings.coinft_frame_timeout_s,
         )
         self.reader = CoinFTReader(config)
         if set(self.reader.calibrations) != {"left", "right"}:

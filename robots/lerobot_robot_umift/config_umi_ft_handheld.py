@@ -32,6 +32,7 @@ class HandheldDeviceFields:
     phone_token: str | None = None
     phone_clock_offset_s: float = 0.0
     width_calibration: str | None = None
+    coinft_frame_timeout_s: float = 0.4
 
     def device_settings(self) -> HandheldSourceSettings:
         """The (validated) settings of the shared device connection."""

@@ -149,3 +149,5 @@ def test_bad_source_settings_name_the_fix():
         UmiFtHandheldConfig(source="replay")
     with pytest.raises(ValueError, match="source must be one of"):
         UmiFtHandheldConfig(source="bluetooth", session="x")
+    with pytest.raises(ValueError, match="coinft_frame_timeout_s must be positive"):
+        UmiFtHandheldConfig(source="live", coinft_port="/dev/ttyACM0", coinft_frame_timeout_s=0)

@@ -18,6 +18,9 @@ from lerobot_umift.recording.device import HandheldDevice, HandheldSourceSetting
 from lerobot_umift.sensors.aruco import CameraIntrinsics, WidthCalibration, render_tag_scene
 from lerobot_umift.sensors.coinft.emulator import EmulatedCoinFT
 
+# The emulator is a thread of this process: on a machine busy with other work it can go quiet for
+# longer than the real sensor's 0.4 s silence limit, so these tests allow more.
+LOADED_MACHINE_SILENCE_S = 3.0
 SHARED_ONNX = Path(__file__).resolve().parents[4] / "shared" / "data" / "coinft" / "NFT4_MLP_5L_norm_L2.onnx"
 INTRINSICS = CameraIntrinsics.from_fov(320, 240)
 PX_PER_M = INTRINSICS.fx / 0.12
@@ -83,7 +86,7 @@ def test_live_source_records_frames_from_the_coinft_and_the_phone(tmp_path):
     with EmulatedCoinFT() as coinft:
         settings = HandheldSourceSettings(
             source="live", coinft_port=coinft.port, left_calibration=str(SHARED_ONNX), right_calibration=str(SHARED_ONNX),
-            phone_port=port, width_calibration=str(calibration),
+            phone_port=port, width_calibration=str(calibration), coinft_frame_timeout_s=LOADED_MACHINE_SILENCE_S,
         )
         phone = Phone(port)
         phone.start()
@@ -95,6 +98,7 @@ def test_live_source_records_frames_from_the_coinft_and_the_phone(tmp_path):
                 time.sleep(0.1)
                 frames.append(device.capture())
             receiver = device._source.receiver
+            assert device._source.reader.config.frame_timeout_s == LOADED_MACHINE_SILENCE_S
             assert sum(receiver.stats.dropped.values()) == 0
         finally:
             phone.stop.set()
@@ -144,6 +148,7 @@ def test_lerobot_record_with_the_live_source(tmp_path, hf_home):
     device_flags = {
         "source": "live", "phone_port": port, "left_calibration": SHARED_ONNX, "right_calibration": SHARED_ONNX,
         "width_calibration": calibration, "image_height": 48, "image_width": 64,
+        "coinft_frame_timeout_s": LOADED_MACHINE_SILENCE_S,
     }
     with EmulatedCoinFT() as coinft:
         device_flags["coinft_port"] = coinft.port
