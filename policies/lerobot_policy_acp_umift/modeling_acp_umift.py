@@ -242,7 +242,7 @@ class ImageEncoder(nn.Module):
                 top = torch.randint(0, height - crop_h + 1, (n,)).tolist()
                 left = torch.randint(0, width - crop_w + 1, (n,)).tolist()
                 images = torch.stack(
-                    [img[:, t : t + crop_h, l : l + crop_w] for img, t, l in zip(images, top, left, strict=True)]
+                    [img[:, y : y + crop_h, x : x + crop_w] for img, y, x in zip(images, top, left, strict=True)]
                 )
             else:
                 top, left = (height - crop_h) // 2, (width - crop_w) // 2

@@ -14,7 +14,7 @@ import pytest
 from lerobot_umift.cli import main as umift
 from lerobot_umift.data.converter import ConvertConfig, convert
 from lerobot_umift.data.zarr_source import write_replay_buffer
-from lerobot_umift.features import STATE_DIM, block_rows_from_names, split_raw_state
+from lerobot_umift.features import block_rows_from_names, split_raw_state
 from lerobot_umift.geometry import matrix_to_pose9
 from lerobot_umift.recording.assembler import public_camera_T_tcp
 from lerobot_umift.recording.session import read_session, write_session
