@@ -48,12 +48,16 @@ def test_real_public_pair_matches_onnxruntime(public_calibration_dir):
     assert calibration.layer_sizes == LAYER_SIZES
     counts = _counts(calibration.stats)
     reference = _onnx_wrench(public_calibration_dir / PUBLIC_ONNX, calibration.stats, counts)
-    np.testing.assert_allclose(calibration.calibrate(counts), reference, atol=1e-5, rtol=0)
+    # Both run the MLP in float32, in different summation orders: at 3 sd the forces reach 200 N, where
+    # one float32 rounding is 2.4e-5 N (onnxruntime 1.32's kernels differ from ours by up to 3.6e-5 N).
+    # So each channel is compared to a millionth of its largest value; a wrong weight or layer is off by newtons.
+    scale = np.abs(reference).max(axis=0)
+    np.testing.assert_allclose(calibration.calibrate(counts) / scale, reference / scale, atol=1e-6, rtol=0)
     # The torch module (training/export path) gives the same wrench.
     with torch.no_grad():
         x = torch.from_numpy(((counts - calibration.stats.mu_x) / calibration.stats.sd_x).astype(np.float32))
         y = calibration.to_module()(x).double().numpy() * calibration.stats.sd_y + calibration.stats.mu_y
-    np.testing.assert_allclose(y, reference, atol=1e-5, rtol=0)
+    np.testing.assert_allclose(y / scale, reference / scale, atol=1e-6, rtol=0)
     # Outputs are not trivially constant: the test would catch a wrong layer order.
     assert np.ptp(reference, axis=0).min() > 1e-2
 
