@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import time
 
-
 from lerobot_robot_umift import UmiFt, UmiFtConfig
 from lerobot_umift.features import ACP_ACTION_NAMES, STATE_NAMES
 

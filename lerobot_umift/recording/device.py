@@ -13,7 +13,6 @@ import threading
 import time
 from dataclasses import dataclass
 
-
 from lerobot_umift.recording.assembler import AssemblerConfig, FrameAssembler, HandheldFrame, StreamDropout, resize_rgbd
 
 logger = logging.getLogger(__name__)
