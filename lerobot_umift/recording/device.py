@@ -14,6 +14,7 @@ import time
 from dataclasses import dataclass
 
 from lerobot_umift.recording.assembler import AssemblerConfig, FrameAssembler, HandheldFrame, StreamDropout, resize_rgbd
+from lerobot_umift.sensors.coinft.reader import DEFAULT_FRAME_TIMEOUT_S
 
 logger = logging.getLogger(__name__)
 
@@ -54,7 +55,7 @@ class HandheldSourceSettings:
     phone_token: str | None = None
     phone_clock_offset_s: float = 0.0
     width_calibration: str | None = None
-    coinft_frame_timeout_s: float = 0.4
+    coinft_frame_timeout_s: float = DEFAULT_FRAME_TIMEOUT_S
 
     def __post_init__(self) -> None:
         if self.source not in SOURCES:

@@ -12,6 +12,7 @@ from lerobot.robots.config import RobotConfig
 from lerobot.teleoperators.config import TeleoperatorConfig
 
 from lerobot_umift.recording.device import HandheldSourceSettings
+from lerobot_umift.sensors.coinft.reader import DEFAULT_FRAME_TIMEOUT_S
 
 
 @dataclass(kw_only=True)
@@ -32,7 +33,7 @@ class HandheldDeviceFields:
     phone_token: str | None = None
     phone_clock_offset_s: float = 0.0
     width_calibration: str | None = None
-    coinft_frame_timeout_s: float = 0.4
+    coinft_frame_timeout_s: float = DEFAULT_FRAME_TIMEOUT_S
 
     def device_settings(self) -> HandheldSourceSettings:
         """The (validated) settings of the shared device connection."""

@@ -34,6 +34,8 @@ from lerobot_umift.sensors.coinft.errors import (
 from lerobot_umift.sensors.coinft.framing import CHANNELS_PER_SENSOR, FrameParser, Framing
 from lerobot_umift.sensors.coinft.processing import TARE_SAMPLES, TARE_SKIP_SAMPLES, causal_moving_average, tare_offsets
 
+# The silence limit's default (CoinFTReaderConfig.frame_timeout_s), shared by the recording settings.
+DEFAULT_FRAME_TIMEOUT_S = 0.4
 COMMAND_START = "s"
 COMMAND_IDLE = "i"
 COMMAND_TARE = "t"
@@ -77,7 +79,7 @@ class CoinFTReaderConfig:
     tare_samples: int = TARE_SAMPLES
     tare_skip_samples: int = TARE_SKIP_SAMPLES
     moving_average_samples: int = 1
-    frame_timeout_s: float = 0.4
+    frame_timeout_s: float = DEFAULT_FRAME_TIMEOUT_S
     poll_s: float = 0.005
     send_start: bool = True
 
