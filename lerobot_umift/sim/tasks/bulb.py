@@ -37,8 +37,10 @@ import numpy as np
 from lerobot_umift.control.safety import SafetyConfig
 from lerobot_umift.geometry import make_transform, rotation_to_quaternion
 from lerobot_umift.geometry.se3 import rot_z
+from lerobot_umift.sim.robot_model import CAMERA_NAME
 from lerobot_umift.sim.scene import ModelFragment
 from lerobot_umift.sim.tasks.base import StartState, Task, TaskStatus, register_task
+from lerobot_umift.sim.visibility import ring_points, subtree_geoms, visible_fraction
 
 BULB_GRASP_AXIS_LIMIT_N = 50.0  # SPEC 4: lightbulb task
 SEGMENTS = 36  # 10 deg collar segments
@@ -235,6 +237,8 @@ class BulbInsertionTask(Task):
         self.sim = sim
         self.table_body = model.body("table").id
         self.socket_body = model.body("socket").id
+        self.socket_geoms = subtree_geoms(model, self.socket_body)
+        self.wrist_camera = model.camera(CAMERA_NAME).id
         self.bulb_body = model.body("bulb").id
         self.grip_geom = model.geom("bulb_grip").id
         self.pin_geoms = (model.geom("bulb_pin_0").id, model.geom("bulb_pin_1").id)
@@ -375,6 +379,16 @@ class BulbInsertionTask(Task):
         centred = float(np.hypot(lateral[0], lateral[1])) < COLLAR_R_IN_M - BASE_RADIUS_M + 0.0005  # inside the bore
         return bool(centred and in_notch.all() and raised.all() and self.plunger_compression_m() >= MIN_SEATED_COMPRESSION_M)
 
+    def socket_rim_visible_fraction(self) -> float:
+        """Share of the collar's top face the wrist camera sees directly (16 points on its mid-radius ring).
+
+        The policy's only cue for where the socket is before contact. The bulb hangs between the
+        camera and the table, so from some starts the socket is behind it (seen at most through its
+        translucent glass, which counts as hidden).
+        """
+        rim = ring_points(self.world_T_socket(), (COLLAR_R_IN_M + COLLAR_R_OUT_M) / 2)
+        return visible_fraction(self.sim.model, self.sim.data, self.wrist_camera, rim, self.socket_geoms)
+
     def evaluate(self, sim) -> TaskStatus:
         """Success when lit; a dropped or slipped bulb ends the episode."""
         world_R_tcp = sim.data.site_xmat[sim.tcp_site_id].reshape(3, 3)
@@ -390,6 +404,7 @@ class BulbInsertionTask(Task):
         bulb_in_socket = np.linalg.inv(self.world_T_socket()) @ self.world_T_bulb()
         info = {
             "bulb_axis_offset_m": float(np.linalg.norm(bulb_in_socket[:2, 3])),  # base centre off the bore's axis
+            "socket_rim_visible_fraction": self.socket_rim_visible_fraction(),
             "lit": self.lit,
             "pin_angle_deg": float(np.mean(pins[:, 0])),
             "pin_depth_m": float(np.mean(pins[:, 1])),
