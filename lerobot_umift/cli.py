@@ -22,6 +22,7 @@ SUBCOMMANDS: tuple[tuple[str, str, str], ...] = (
     ("deploy", "lerobot_robot_umift.deploy", "run a trained policy on the umi_ft robot (sim or real), LeRobot-style flags"),
     ("label", "lerobot_umift.labels.cli", "compute ACP labels and write a labelled LeRobotDataset (SPEC 5)"),
     ("plot-episode", "lerobot_umift.data.plot", "plot an episode's finger wrenches, grasp force, width and RGB thumbnails (PNG)"),
+    ("probe-encoder", "lerobot_umift.evaluation.readout", "can a linear readout of a checkpoint's encoders tell where its demonstrations go next?"),
     ("probe-policy", "lerobot_umift.evaluation.probe", "fit and input sensitivity of an acp_umift checkpoint on its training frames"),
     ("report", "lerobot_umift.evaluation.report", "paper-layout tables, bar chart and force plots from lerobot-eval outputs"),
     ("rollout", "lerobot_umift.evaluation.rollout", "roll a checkpoint in a sim task: how each episode ended, a force trace"),

@@ -129,33 +129,22 @@ def _reanchored_history(state, permutation):
     return swapped
 
 
-def probe_policy(
-    checkpoint: str | Path, repo_id: str, root: str | Path, samples: int = 32, seed: int = 0, first_frames: int | None = None
-) -> ProbeReport:
-    """Measure the fit and input sensitivity of ``checkpoint`` on frames of the dataset at ``root``
-    (with ``first_frames``, only on frames among the first ``first_frames`` of each episode)."""
-    import torch
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
-    from lerobot_policy_acp_umift.modeling_acp_umift import with_time_axis
-    from lerobot_policy_acp_umift.pose_ops import spring_force_n
+def load_checkpoint_and_dataset(checkpoint: str | Path, repo_id: str, root: str | Path):
+    """(policy, preprocessor, dataset metadata) of an acp_umift ``checkpoint`` and the dataset it was trained on,
+    refused with the fix when the dataset lacks an input or holds actions of another size."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 
     from lerobot_umift.evaluation.rollout import load_policy
 
-    if samples < 2:
-        raise ValueError(f"samples must be >= 2 (the label spread compares two frames), got {samples}")
-    if first_frames is not None and first_frames < 1:
-        raise ValueError(f"first_frames must be >= 1 (or None for every frame), got {first_frames}")
     policy, preprocessor, _ = load_policy(checkpoint)
     config = policy.config
     if config.type != "acp_umift":
-        raise ValueError(f"{checkpoint} is a {config.type!r} policy; probe-policy reads acp_umift checkpoints")
-    model = policy.acting_model
+        raise ValueError(f"{checkpoint} is a {config.type!r} policy; the probes read acp_umift checkpoints")
     info_path = Path(root) / "meta" / "info.json"
     if not info_path.is_file():
         raise FileNotFoundError(f"no LeRobotDataset at {root} (missing {info_path}); pass the --root the policy was trained on")
     meta = LeRobotDatasetMetadata(repo_id, root=root)
-    keys = [*config.input_features, "action"]
-    missing = [key for key in keys if key not in meta.features]
+    missing = [key for key in [*config.input_features, "action"] if key not in meta.features]
     if missing:
         raise ValueError(
             f"{root} lacks {missing}, which {checkpoint} was trained on: probe it on the dataset it was trained "
@@ -167,16 +156,39 @@ def probe_policy(
             f"{checkpoint} predicts a {expected[0]}-D action but {root} holds {found[0]}-D actions: probe it on the "
             "dataset it was trained on (`umift label` writes the 21-D ACP action)"
         )
+    return policy, preprocessor, meta
+
+
+def first_frame_indices(episodes, first_frames: int) -> np.ndarray:
+    """Dataset indices of the first ``first_frames`` frames of every episode (fewer where an episode is shorter)."""
+    return np.concatenate([
+        np.arange(start, min(start + first_frames, end))
+        for start, end in zip(episodes["dataset_from_index"], episodes["dataset_to_index"], strict=True)
+    ])
+
+
+def probe_policy(
+    checkpoint: str | Path, repo_id: str, root: str | Path, samples: int = 32, seed: int = 0, first_frames: int | None = None
+) -> ProbeReport:
+    """Measure the fit and input sensitivity of ``checkpoint`` on frames of the dataset at ``root``
+    (with ``first_frames``, only on frames among the first ``first_frames`` of each episode)."""
+    import torch
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot_policy_acp_umift.modeling_acp_umift import with_time_axis
+    from lerobot_policy_acp_umift.pose_ops import spring_force_n
+
+    if samples < 2:
+        raise ValueError(f"samples must be >= 2 (the label spread compares two frames), got {samples}")
+    if first_frames is not None and first_frames < 1:
+        raise ValueError(f"first_frames must be >= 1 (or None for every frame), got {first_frames}")
+    policy, preprocessor, meta = load_checkpoint_and_dataset(checkpoint, repo_id, root)
+    config = policy.config
+    model = policy.acting_model
+    keys = [*config.input_features, "action"]
     delta = {key: [i / meta.fps for i in config.observation_delta_indices] for key in config.input_features}
     delta["action"] = [i / meta.fps for i in config.action_delta_indices]
     dataset = LeRobotDataset(repo_id, root=root, delta_timestamps=delta)
-    candidates = np.arange(len(dataset))
-    if first_frames is not None:
-        episodes = meta.episodes
-        candidates = np.concatenate([
-            np.arange(start, min(start + first_frames, end))
-            for start, end in zip(episodes["dataset_from_index"], episodes["dataset_to_index"], strict=True)
-        ])
+    candidates = np.arange(len(dataset)) if first_frames is None else first_frame_indices(meta.episodes, first_frames)
     rng = np.random.default_rng(seed)
     frames = [dataset[int(i)] for i in rng.choice(candidates, size=min(samples, len(candidates)), replace=False)]
     batch = {key: torch.stack([frame[key] for frame in frames]) for key in keys}
