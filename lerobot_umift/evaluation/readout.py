@@ -6,6 +6,9 @@ episode (where a demonstration moves to the object, which only the images show),
 demonstrated TCP motion over the next ``ahead_steps`` frames, in the current TCP frame, on
 
 - the checkpoint's RGB and depth encoder features (its spatial soft-argmax keypoints or pooled feature),
+  as the policy acts (centre crop) and as its head saw them in training (random crops, where the
+  checkpoint's ``crop_ratio`` is below 1: a crop shifts the image by up to ``(1 - crop_ratio)`` of its
+  size, and moves every image position with it),
 - the same encoders freshly initialised (what training added to them),
 - the RGB image itself at 24x24 grey (what a linear readout of the pixels can find),
 
@@ -31,6 +34,8 @@ DEFAULT_PENALTIES = (0.1, 1.0, 10.0, 100.0, 1000.0)
 PIXEL_READOUT_SIZE = 24
 TRAINED_RGB = "trained rgb encoder"
 TRAINED_DEPTH = "trained depth encoder"
+TRAINED_RGB_RANDOM_CROP = "trained rgb, training crops"
+TRAINED_DEPTH_RANDOM_CROP = "trained depth, training crops"
 FRESH_RGB = "untrained rgb encoder"
 FRESH_DEPTH = "untrained depth encoder"
 PIXELS = f"rgb pixels {PIXEL_READOUT_SIZE}x{PIXEL_READOUT_SIZE} grey"
@@ -100,7 +105,7 @@ class ReadoutReport:
             "held-out R^2 of a ridge readout (episodes never on both sides), x / y / z:",
         ]
         for name, r2 in self.r2.items():
-            out.append(f"  {name:28s} ({self.dims[name]:4d} features): " + " / ".join(f"{value:5.2f}" for value in r2))
+            out.append(f"  {name:30s} ({self.dims[name]:4d} features): " + " / ".join(f"{value:5.2f}" for value in r2))
         return out
 
 
@@ -137,6 +142,8 @@ def encoder_readout(
         feature_sets = {
             TRAINED_RGB: model.rgb_encoder(rgb),
             TRAINED_DEPTH: model.depth_encoder(depth),
+            TRAINED_RGB_RANDOM_CROP: model.rgb_encoder.encode_cropped(model.rgb_encoder.crop_resize(rgb, random=True)),
+            TRAINED_DEPTH_RANDOM_CROP: model.depth_encoder.encode_cropped(model.depth_encoder.crop_resize(depth, random=True)),
             FRESH_RGB: fresh_rgb(rgb),
             FRESH_DEPTH: fresh_depth(depth),
             PIXELS: torch.nn.functional.interpolate(rgb.mean(1, keepdim=True), size=(PIXEL_READOUT_SIZE,) * 2, mode="area").flatten(1),

@@ -233,12 +233,12 @@ class ImageEncoder(nn.Module):
         else:
             self.feature_dim = self.backbone.num_features
 
-    def crop_resize(self, images: Tensor) -> Tensor:
-        """(N, C, H, W) -> (N, C, S, S): random crop in training, centre crop otherwise, then resize."""
+    def crop_resize(self, images: Tensor, random: bool | None = None) -> Tensor:
+        """(N, C, H, W) -> (N, C, S, S): random crop in training (or where ``random``), centre crop otherwise, then resize."""
         n, _, height, width = images.shape
         crop_h, crop_w = max(1, round(height * self.crop_ratio)), max(1, round(width * self.crop_ratio))
         if crop_h < height or crop_w < width:
-            if self.training:
+            if self.training if random is None else random:
                 top = torch.randint(0, height - crop_h + 1, (n,)).tolist()
                 left = torch.randint(0, width - crop_w + 1, (n,)).tolist()
                 images = torch.stack(
@@ -253,7 +253,11 @@ class ImageEncoder(nn.Module):
 
     def forward(self, images: Tensor) -> Tensor:
         """(N, 3, H, W) in [0, 1] -> (N, feature_dim)."""
-        features = self.backbone((self.crop_resize(images) - self.mean) / self.std)
+        return self.encode_cropped(self.crop_resize(images))
+
+    def encode_cropped(self, images: Tensor) -> Tensor:
+        """Features of images already cropped and resized by :meth:`crop_resize`."""
+        features = self.backbone((images - self.mean) / self.std)
         if self.keypoints is None:
             return features
         return self.keypoints(features[-1]).flatten(1)

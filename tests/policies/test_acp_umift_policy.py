@@ -274,6 +274,12 @@ def test_augmentation_only_in_training():
     crops = [encoder.crop_resize(images) for _ in range(4)]
     assert any(not torch.equal(crops[0], c) for c in crops[1:])
     assert crops[0].shape == (3, 3, 32, 32)
+    # the probes ask for either crop whatever the mode: random=True crops at random in eval, False centres in training
+    centred = encoder.eval().crop_resize(images)
+    torch.testing.assert_close(encoder.train().crop_resize(images, random=False), centred)
+    encoder.eval()
+    assert any(not torch.equal(encoder.crop_resize(images, random=True), centred) for _ in range(4))
+    torch.testing.assert_close(encoder.encode_cropped(centred), encoder(images))
 
 
 def test_causal_force_encoder_ignores_the_future():

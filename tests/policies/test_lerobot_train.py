@@ -187,11 +187,14 @@ def test_probe_policy_on_the_wrong_dataset_names_the_command(datasets, acp_check
 
 def test_probe_encoder_reads_the_motion_out_of_every_feature_set(datasets, acp_checkpoint, capsys):
     from lerobot_umift.cli import main
-    from lerobot_umift.evaluation.readout import FRESH_DEPTH, FRESH_RGB, PIXELS, TRAINED_DEPTH, TRAINED_RGB, encoder_readout
+    from lerobot_umift.evaluation.readout import (
+        FRESH_DEPTH, FRESH_RGB, PIXELS, TRAINED_DEPTH, TRAINED_DEPTH_RANDOM_CROP, TRAINED_RGB, TRAINED_RGB_RANDOM_CROP,
+        encoder_readout,
+    )
 
     report = encoder_readout(acp_checkpoint, "local/labelled", datasets / "labelled", first_frames=4, ahead_steps=3)
     assert report.frames == 4 * report.episodes and report.episodes >= 2
-    assert set(report.r2) == {TRAINED_RGB, TRAINED_DEPTH, FRESH_RGB, FRESH_DEPTH, PIXELS}
+    assert set(report.r2) == {TRAINED_RGB, TRAINED_DEPTH, TRAINED_RGB_RANDOM_CROP, TRAINED_DEPTH_RANDOM_CROP, FRESH_RGB, FRESH_DEPTH, PIXELS}
     assert report.dims[PIXELS] == 24 * 24 and report.dims[TRAINED_RGB] == report.dims[FRESH_RGB]
     assert all(np.isfinite(r2).all() and max(r2) <= 1.0 for r2 in report.r2.values())
     assert max(report.motion_std_m) > 0  # the synthetic episodes move
