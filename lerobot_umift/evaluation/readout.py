@@ -112,7 +112,8 @@ class ReadoutReport:
 def encoder_readout(
     checkpoint: str | Path, repo_id: str, root: str | Path, first_frames: int = 5, ahead_steps: int = 15, seed: int = 0
 ) -> ReadoutReport:
-    """Read the demonstrated motion out of ``checkpoint``'s encoders on the first frames of its dataset."""
+    """Read the demonstrated motion out of ``checkpoint``'s encoders on the first frames of its dataset
+    (the motion ``ahead_steps`` frames on, or to the episode's last frame where it ends sooner)."""
     import torch
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot_policy_acp_umift.modeling_acp_umift import ImageEncoder, with_time_axis
@@ -135,7 +136,7 @@ def encoder_readout(
     motion = tcp_frame_motion(pose9_to_matrix(state_now[:, :9]).numpy(), pose9_to_matrix(later_state[:, :9]).numpy())
 
     rgb = batch[F.RGB_KEY][:, -1].float()
-    depth = model._depth_to_image(batch[F.DEPTH_KEY][:, -1].float())
+    depth = model.depth_to_image(batch[F.DEPTH_KEY][:, -1].float())
     torch.manual_seed(seed)
     fresh_rgb, fresh_depth = ImageEncoder(policy.config).eval(), ImageEncoder(policy.config).eval()
     with torch.no_grad():

@@ -371,7 +371,8 @@ class AcpUmiftModel(nn.Module):
         """Parameters of the two image backbones (trained at the lower backbone learning rate)."""
         return list(self.rgb_encoder.parameters()) + list(self.depth_encoder.parameters())
 
-    def _depth_to_image(self, depth: Tensor) -> Tensor:
+    def depth_to_image(self, depth: Tensor) -> Tensor:
+        """(N, 1, H, W) depth in the dataset's unit -> (N, 3, H, W) in [0, 1], clipped at ``depth_clip_m``."""
         metres = depth * self.depth_scale_to_m
         scaled = metres.clamp(0.0, self.config.depth_clip_m) / self.config.depth_clip_m
         return scaled.expand(-1, 3, -1, -1)
@@ -381,7 +382,7 @@ class AcpUmiftModel(nn.Module):
         state = batch[OBS_STATE]
         batch_size, n_obs = state.shape[:2]
         rgb = batch[UF.RGB_KEY].flatten(0, 1)
-        depth = self._depth_to_image(batch[UF.DEPTH_KEY].flatten(0, 1))
+        depth = self.depth_to_image(batch[UF.DEPTH_KEY].flatten(0, 1))
         if self.training:
             rgb = color_jitter(rgb, self.config.color_jitter)
         rgb_tokens = self.rgb_proj(self.rgb_encoder(rgb)).view(batch_size, n_obs, -1)

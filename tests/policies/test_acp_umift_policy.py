@@ -256,10 +256,10 @@ def test_save_load_round_trip_gives_identical_actions(tmp_path, encoding):
 def test_depth_is_clipped_at_half_a_metre_in_the_dataset_unit():
     policy = _policy()
     depth_mm = torch.tensor([0.0, 250.0, 500.0, 3000.0]).view(4, 1, 1, 1).expand(4, 1, 2, 2)
-    image = policy.model._depth_to_image(depth_mm)
+    image = policy.model.depth_to_image(depth_mm)
     assert image.shape == (4, 3, 2, 2)
     torch.testing.assert_close(image[:, 0, 0, 0], torch.tensor([0.0, 0.5, 1.0, 1.0]))
-    metres = _policy(depth_unit="m").model._depth_to_image(depth_mm / 1000.0)
+    metres = _policy(depth_unit="m").model.depth_to_image(depth_mm / 1000.0)
     torch.testing.assert_close(metres, image)
 
 
