@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import mujoco
 import numpy as np
 import pytest
@@ -127,4 +125,3 @@ def test_bulb_info_reports_how_much_of_the_socket_the_wrist_camera_sees():
     assert (fractions == 0).any() and (fractions == 1).any()
     # ... and the renderer agrees: a socket the rays call hidden shows few of its pixels, a visible one many
     assert pixels[fractions == 1].min() > 3 * max(pixels[fractions == 0].max(), 1)
-    assert not math.isclose(pixels[fractions == 1].min(), 0)
