@@ -29,6 +29,7 @@ import numpy as np
 
 from lerobot_umift import features as F
 from lerobot_umift.evaluation.probe import first_frame_indices, load_checkpoint_and_dataset
+from lerobot_umift.geometry import relative_pose
 
 DEFAULT_PENALTIES = (0.1, 1.0, 10.0, 100.0, 1000.0)
 PIXEL_READOUT_SIZE = 24
@@ -43,8 +44,7 @@ PIXELS = f"rgb pixels {PIXEL_READOUT_SIZE}x{PIXEL_READOUT_SIZE} grey"
 
 def tcp_frame_motion(world_T_now: np.ndarray, world_T_later: np.ndarray) -> np.ndarray:
     """(N, 3): where the TCP goes from ``world_T_now`` to ``world_T_later`` (both N x 4 x 4), in the TCP frame of now."""
-    world_R_now = world_T_now[:, :3, :3]
-    return np.einsum("nji,nj->ni", world_R_now, world_T_later[:, :3, 3] - world_T_now[:, :3, 3])
+    return relative_pose(world_T_now, world_T_later)[:, :3, 3]
 
 
 def grouped_ridge_r2(
@@ -129,7 +129,8 @@ def encoder_readout(
     episode_of = np.searchsorted(np.asarray(episodes["dataset_to_index"]), now, side="right")
     later = np.minimum(now + ahead_steps, np.asarray(episodes["dataset_to_index"])[episode_of] - 1)
     frames = [dataset[int(i)] for i in now]
-    later_state = torch.stack([dataset[int(i)]["observation.state"] for i in later])
+    # only the pose of the later frames: read from the table, without decoding their video frames
+    later_state = torch.stack(list(dataset.hf_dataset.select(later.tolist())["observation.state"]))
     batch = {key: torch.stack([frame[key] for frame in frames]) for key in policy.config.input_features}
     batch = with_time_axis(preprocessor(batch))
     state_now = torch.stack([frame["observation.state"] for frame in frames])

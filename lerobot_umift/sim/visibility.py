@@ -13,6 +13,8 @@ import math
 import mujoco
 import numpy as np
 
+from lerobot_umift.geometry import transform_points
+
 # a ray that stops this close before the point still counts as reaching it (the point lies on the
 # target's surface, and a box's edge or a mesh facet can sit a little in front of it)
 DEFAULT_SURFACE_TOLERANCE_M = 0.003
@@ -74,4 +76,4 @@ def ring_points(world_T_centre: np.ndarray, radius_m: float, count: int = 16) ->
         raise ValueError(f"a ring needs a positive radius and point count, got {radius_m} m and {count}")
     angles = np.linspace(0.0, 2 * math.pi, count, endpoint=False)
     centre_p_points = np.stack([radius_m * np.cos(angles), radius_m * np.sin(angles), np.zeros(count)], axis=1)
-    return centre_p_points @ world_T_centre[:3, :3].T + world_T_centre[:3, 3]
+    return transform_points(world_T_centre, centre_p_points)
