@@ -71,7 +71,10 @@ class RobotModelConfig:
             and the CoinFT's elastomer. Without it the chain servo -> pad -> object is so stiff
             that the 500 Hz admittance with its 0.2 kg virtual mass chatters on contact.
         camera_tcp_position_m, camera_tilt_deg, camera_fovy_deg: wrist camera (iPhone) mount:
-            position in the TCP frame, tilt towards the fingers (SPEC 3: 15 deg), vertical FoV.
+            position in the TCP frame, tilt towards the fingers (SPEC 3: 15 deg), vertical FoV. The
+            images are square, so 60 deg across is 78.5 deg on the diagonal: SPEC 3's "about 80 degree"
+            main camera, read as the diagonal figure phone cameras are quoted by (a 4:3 24 mm-equivalent
+            main camera centre-cropped to a square sees about 57 deg across).
         base_yaw_rad: rotation of the DH base frame about world z; pi makes world the UR controller's
             `base` frame (it is turned 180 deg from the DH frame), the frame RTDE reports poses in.
     """

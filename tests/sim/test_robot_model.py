@@ -11,6 +11,7 @@ import pytest
 from lerobot_umift.control.fingers import FingerGeometry
 from lerobot_umift.geometry import invert, make_transform, rot_x, rot_z
 from lerobot_umift.sim.robot_model import (
+    CAMERA_NAME,
     PAD_BODY_NAMES,
     UR5E_A2_M,
     UR5E_A3_M,
@@ -83,6 +84,13 @@ def test_camera_is_tilted_15_degrees_towards_the_fingers():
     angle = math.degrees(math.acos(np.clip(view_tcp @ np.array([0, 0, 1.0]), -1, 1)))
     assert angle == pytest.approx(15.0, abs=1e-6)
     assert view_tcp[0] < 0  # the camera sits at +x and looks back towards the fingers
+
+
+def test_wrist_camera_sees_about_80_degrees_on_the_image_diagonal(sim):
+    """SPEC 3: the iPhone main camera has about 80 deg FoV; the square sim image's diagonal is that angle."""
+    fovy = sim.model.cam_fovy[mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME)]
+    diagonal_deg = math.degrees(2 * math.atan(math.sqrt(2) * math.tan(math.radians(fovy) / 2)))
+    assert diagonal_deg == pytest.approx(80.0, abs=3.0)
 
 
 def test_bad_model_config_names_the_field():
