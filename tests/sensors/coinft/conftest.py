@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import os
 import shutil
+import time
 from pathlib import Path
 
 import pytest
@@ -14,6 +15,20 @@ from lerobot_umift.sensors.coinft.emulator import EmulatedCoinFT
 REPO = Path(__file__).resolve().parents[3]
 PUBLIC_ONNX = "NFT4_MLP_5L_norm_L2.onnx"
 PUBLIC_JSON = "NFT4_norm.json"
+
+
+def wait_until(predicate, timeout_s: float, step_s: float = 0.002) -> float:
+    """Poll ``predicate`` until true; returns the seconds it took (fails the test on timeout).
+
+    The emulator reads the host's commands on its own thread, so a command the host has written
+    may not be in ``device.commands`` yet when the host's call returns.
+    """
+    start = time.monotonic()
+    while not predicate():
+        if time.monotonic() - start > timeout_s:
+            pytest.fail(f"condition not met within {timeout_s} s")
+        time.sleep(step_s)
+    return time.monotonic() - start
 
 
 def shared_coinft_dir() -> Path | None:

@@ -12,22 +12,12 @@ from lerobot_umift.sensors.coinft.framing import Framing
 from lerobot_umift.sensors.coinft.processing import causal_moving_average, tare_offsets
 from lerobot_umift.sensors.coinft.reader import CoinFTReader, CoinFTReaderConfig
 
-from .conftest import random_calibration
+from .conftest import random_calibration, wait_until
 
 
 def _reader(port: str, **overrides) -> CoinFTReader:
     fields = {"tare_samples": 0} | overrides
     return CoinFTReader(CoinFTReaderConfig(port=port, **fields))
-
-
-def _wait(predicate, timeout_s: float, step_s: float = 0.002) -> float:
-    """Poll ``predicate`` until true; returns the seconds it took (fails the test on timeout)."""
-    start = time.monotonic()
-    while not predicate():
-        if time.monotonic() - start > timeout_s:
-            pytest.fail(f"condition not met within {timeout_s} s")
-        time.sleep(step_s)
-    return time.monotonic() - start
 
 
 def _assert_subsequence(received: np.ndarray, sent: list[np.ndarray]) -> int:
@@ -62,7 +52,7 @@ def test_streams_only_after_start_and_at_the_device_rate(make_device):
         assert np.all(np.isnan(samples.wrench))  # no calibration: wrenches are NaN, never made up
     finally:
         reader.stop()
-    _wait(lambda: not device.streaming, 1.0)
+    wait_until(lambda: not device.streaming, 1.0)
     assert device.commands == ["s", "i"]
 
 
@@ -88,7 +78,7 @@ def test_hang_up_mid_stream_is_reported_within_half_a_second_and_keeps_samples(m
         before = reader.read_new()  # the consumer has read some already
         device.hung_up.wait(timeout=3.0)
         hung_at = time.monotonic()
-        _wait(lambda: reader.error is not None, timeout_s=2.0)
+        wait_until(lambda: reader.error is not None, timeout_s=2.0)
         assert time.monotonic() - hung_at < 0.5
         assert isinstance(reader.error, CoinFTDisconnectedError)
         message = str(reader.error)
@@ -108,7 +98,7 @@ def test_device_that_never_streams_raises_the_documented_message(make_device):
     reader = _reader(device.port).start()
     started = time.monotonic()
     try:
-        _wait(lambda: reader.error is not None, timeout_s=2.0)
+        wait_until(lambda: reader.error is not None, timeout_s=2.0)
         assert time.monotonic() - started < 0.5
         assert isinstance(reader.error, CoinFTNoFramesError)
         assert str(reader.error) == (
@@ -124,7 +114,7 @@ def test_device_that_falls_silent_is_reported_within_half_a_second(make_device):
     device = make_device(stall_after_frames=100)
     reader = _reader(device.port).start()
     try:
-        _wait(lambda: reader.error is not None, timeout_s=3.0)
+        wait_until(lambda: reader.error is not None, timeout_s=3.0)
         detected = time.monotonic()
         last_frame = reader.history().t_monotonic_s[-1]
         assert detected - last_frame < 0.5
@@ -138,7 +128,7 @@ def test_wrong_framing_is_named_in_the_error(make_device):
     device = make_device(framing=Framing.SINGLE)
     reader = _reader(device.port, framing="dual").start()
     try:
-        _wait(lambda: reader.error is not None, timeout_s=2.0)
+        wait_until(lambda: reader.error is not None, timeout_s=2.0)
         assert "no valid 'dual' frame" in str(reader.error) and "--framing" in str(reader.error)
     finally:
         reader.stop()
@@ -220,7 +210,7 @@ def test_idle_pauses_the_watchdog_and_stream_resumes(make_device):
     with _reader(device.port) as reader:
         assert reader.wait_for_samples(30, timeout_s=3.0)
         reader.idle()
-        _wait(lambda: not device.streaming, 1.0)
+        wait_until(lambda: not device.streaming, 1.0)
         time.sleep(0.6)  # longer than the silence timeout: idle is not a failure
         assert reader.error is None
         count = reader.sample_count
@@ -233,13 +223,13 @@ def test_reconnect_after_a_hang_up_keeps_history_and_tare(make_device):
     first = make_device(hangup_after_frames=80)
     reader = _reader(first.port, tare_samples=40, tare_skip_samples=10, buffer_samples=10_000).start()
     try:
-        _wait(lambda: reader.error is not None, timeout_s=3.0)
+        wait_until(lambda: reader.error is not None, timeout_s=3.0)
         old = reader.history()
         tare = reader.tare
         second = make_device()  # the device came back on another port (USB re-enumeration)
         reader.reconnect(port=second.port)
         assert reader.error is None
-        _wait(lambda: second.commands == ["s"], timeout_s=1.0)
+        wait_until(lambda: second.commands == ["s"], timeout_s=1.0)
         assert reader.wait_for_samples(len(old) + 60, timeout_s=3.0)
         history = reader.history()
         np.testing.assert_array_equal(history.raw_counts[: len(old)], old.raw_counts)
