@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import functools
 import logging
+import sys
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -37,6 +38,10 @@ logger = logging.getLogger(__name__)
 CAMERA_LEAD_S = 5e-4
 # Steps recorded after the first success (1 s at the envs' 10 Hz).
 DEFAULT_TAIL_STEPS = 10
+
+
+class ExpertGaveUpError(RuntimeError):
+    """The scripted expert failed ``max_attempts_per_episode`` seeds in a row; the episodes before are kept."""
 
 
 @dataclass
@@ -140,7 +145,9 @@ def sim_record(
     ``tail_steps``: steps recorded after the first success (see the module docstring).
     ``execution_noise``: a slow random offset on the expert's commanded positions
     (:mod:`lerobot_umift.sim.experts.noise`), so the demonstrations show states off the expert's path
-    and the way back; off by default.
+    and the way back; off by default. A failed seed is replaced by the next one; after
+    ``max_attempts_per_episode`` failures in a row :class:`ExpertGaveUpError` is raised, and the episodes
+    recorded before stay in ``root`` as a finished dataset.
     """
     import gymnasium as gym
 
@@ -150,6 +157,8 @@ def sim_record(
     from lerobot_umift.sim.experts.noise import NoisyExpert
     from lerobot_umift.sim.tasks.base import UnknownNameError, task_class
 
+    if max_attempts_per_episode < 1:
+        raise ValueError(f"max_attempts_per_episode (--max-failed-seeds) must be at least 1, got {max_attempts_per_episode}")
     task_class(task)
     if task not in EXPERTS:
         raise UnknownNameError(f"no scripted expert for {task}; experts exist for: {', '.join(sorted(EXPERTS))}")
@@ -172,9 +181,15 @@ def sim_record(
         expert = NoisyExpert(expert, execution_noise, seed=seed)
     report = SimRecordReport()
     next_seed = [seed]
+    if execution_noise is not None and execution_noise.enabled:
+        advice = (f"its {1000 * execution_noise.sigma_m:g} mm of execution noise may push it past what it can recover from: "
+                  "lower --execution-noise-mm")
+    else:
+        advice = "the scenario may be out of its reach: try another --scenario or --seed"
 
     def loader(episode: int):
         env = env_for(episode)
+        outcomes = []
         for _ in range(max_attempts_per_episode):
             episode_seed = next_seed[0]
             next_seed[0] += 1
@@ -185,8 +200,18 @@ def sim_record(
                 report.success_steps.append(info["success_step"])
                 return session, np.eye(4)
             report.failed_seeds.append(episode_seed)
+            outcomes.append(f"{episode_seed}: {info.get('failure') or 'no success'}")
             logger.warning("expert failed on seed %d (%s): trying the next seed", episode_seed, info.get("failure") or "no success")
-        raise RuntimeError(f"the {task} expert failed {max_attempts_per_episode} seeds in a row: the scenario may be out of its reach")
+        kept = len(report.kept_seeds)
+        where = (
+            f"The {kept} episode(s) recorded before are kept in {root}, a finished LeRobotDataset ready to label; "
+            "record more into a new --root"
+            if kept
+            else f"No episode was recorded: remove the empty dataset at {root} before recording there again"
+        )
+        raise ExpertGaveUpError(
+            f"the {task} expert failed {max_attempts_per_episode} seed(s) in a row ({'; '.join(outcomes)}): {advice}. {where}"
+        )
 
     config = ConvertConfig(
         repo_id=repo_id,
@@ -227,12 +252,17 @@ def run(args: argparse.Namespace) -> int:
     """Entry point of ``umift sim-record``."""
     from lerobot_umift.sim.experts.noise import ExecutionNoiseConfig
 
-    summary, report = sim_record(
-        args.task, args.scenario, args.episodes, args.repo_id, args.root, args.image_size, args.seed,
-        args.scene.split(",") if args.scene and "," in args.scene else args.scene,
-        tail_steps=args.tail_steps,
-        execution_noise=ExecutionNoiseConfig(sigma_m=args.execution_noise_mm / 1000.0, tau_s=args.execution_noise_tau_s),
-    )
+    try:
+        summary, report = sim_record(
+            args.task, args.scenario, args.episodes, args.repo_id, args.root, args.image_size, args.seed,
+            args.scene.split(",") if args.scene and "," in args.scene else args.scene,
+            max_attempts_per_episode=args.max_failed_seeds,
+            tail_steps=args.tail_steps,
+            execution_noise=ExecutionNoiseConfig(sigma_m=args.execution_noise_mm / 1000.0, tau_s=args.execution_noise_tau_s),
+        )
+    except ExpertGaveUpError as error:
+        print(f"umift sim-record: {error}", file=sys.stderr)
+        return 1
     for line in summary.lines():
         print(line)
     print(f"expert seeds kept: {len(report.kept_seeds)}, failed and replaced: {len(report.failed_seeds)} {report.failed_seeds or ''}")
@@ -270,6 +300,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=0.0,
         help="std of a slow random offset added to the expert's commanded positions (DART-style demonstrations "
         "that leave the expert's path and come back); default 0, off",
+    )
+    parser.add_argument(
+        "--max-failed-seeds",
+        type=int,
+        default=5,
+        help="give up after the expert fails this many seeds in a row (each failed seed is replaced by the next; default 5)",
     )
     parser.add_argument("--execution-noise-tau-s", type=float, default=0.5, help="correlation time of that offset (s)")
     parser.add_argument("--push-to-hub", action="store_true", help="push the dataset to the Hugging Face Hub afterwards")

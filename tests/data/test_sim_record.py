@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from lerobot_umift.cli import main as umift
 from lerobot_umift.data.dataset_features import handheld_dataset_features
@@ -63,3 +64,20 @@ def test_sim_record_over_several_scenes(tmp_path, hf_home, capsys):
     assert umift([*args, "--repo-id", "local/bulb_wild", "--root", str(root), "--image-size", "32"]) == 0
     assert "episodes: 2 saved" in capsys.readouterr().out
     assert LeRobotDataset("local/bulb_wild", root=root).num_episodes == 2
+
+
+def test_an_expert_that_keeps_failing_stops_with_the_fix_named(tmp_path, hf_home, capsys):
+    """50 mm of execution noise makes the bulb expert drop the bulb: the command says which flag to lower."""
+    import json
+
+    root = tmp_path / "bulb_noisy"
+    rc = umift(
+        ["sim-record", "--task", "BulbInsertion-v0", "--episodes", "2", "--execution-noise-mm", "50", "--max-failed-seeds",
+         "1", "--repo-id", "local/bulb_noisy", "--root", str(root), "--image-size", "32"]
+    )
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert "failed 1 seed(s) in a row (0: " in err and "lower --execution-noise-mm" in err and str(root) in err
+    assert json.loads((root / "meta" / "info.json").read_text())["total_episodes"] == 0  # finalised, not left half-written
+    with pytest.raises(ValueError, match="--max-failed-seeds"):
+        umift(["sim-record", "--max-failed-seeds", "0", "--repo-id", "local/x", "--root", str(tmp_path / "x")])
