@@ -200,8 +200,9 @@ def sim_record(
                 report.success_steps.append(info["success_step"])
                 return session, np.eye(4)
             report.failed_seeds.append(episode_seed)
-            outcomes.append(f"{episode_seed}: {info.get('failure') or 'no success'}")
-            logger.warning("expert failed on seed %d (%s): trying the next seed", episode_seed, info.get("failure") or "no success")
+            reason = info.get("failure") or "no success"
+            outcomes.append(f"{episode_seed}: {reason}")
+            logger.warning("expert failed on seed %d (%s): trying the next seed", episode_seed, reason)
         kept = len(report.kept_seeds)
         where = (
             f"The {kept} episode(s) recorded before are kept in {root}, a finished LeRobotDataset ready to label; "
