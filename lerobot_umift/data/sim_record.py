@@ -137,6 +137,7 @@ def sim_record(
     progress: bool = True,
     tail_steps: int = DEFAULT_TAIL_STEPS,
     execution_noise: ExecutionNoiseConfig | None = None,
+    expert_settings: dict[str, str] | None = None,
 ):
     """Record ``episodes`` successful expert demonstrations; returns (ConversionSummary, SimRecordReport).
 
@@ -148,13 +149,16 @@ def sim_record(
     and the way back; off by default. A failed seed is replaced by the next one; after
     ``max_attempts_per_episode`` failures in a row :class:`ExpertGaveUpError` is raised, and the episodes
     recorded before stay in ``root`` as a finished dataset.
+    ``expert_settings``: field name -> value text overriding the expert's config defaults
+    (:mod:`lerobot_umift.sim.experts.settings`), checked before anything is written.
     """
     import gymnasium as gym
 
     import lerobot_umift.sim  # noqa: F401 - registers the envs
     from lerobot_umift.data.converter import ConvertConfig, write_episodes
-    from lerobot_umift.sim.experts import EXPERTS
+    from lerobot_umift.sim.experts import EXPERT_CONFIGS, EXPERTS
     from lerobot_umift.sim.experts.noise import NoisyExpert
+    from lerobot_umift.sim.experts.settings import expert_config_with
     from lerobot_umift.sim.tasks.base import UnknownNameError, task_class
 
     if max_attempts_per_episode < 1:
@@ -162,6 +166,7 @@ def sim_record(
     task_class(task)
     if task not in EXPERTS:
         raise UnknownNameError(f"no scripted expert for {task}; experts exist for: {', '.join(sorted(EXPERTS))}")
+    expert_config = expert_config_with(EXPERT_CONFIGS[task], expert_settings or {}, task)
     scene_of_episode = episode_scenes(scene, episodes)
     kwargs = {"scenario": scenario, "observation_height": image_size, "observation_width": image_size}
     envs: dict[str | None, object] = {}
@@ -176,7 +181,7 @@ def sim_record(
         return envs[name]
 
     env = env_for(0)
-    expert = EXPERTS[task](seed=seed)
+    expert = EXPERTS[task](expert_config, seed=seed)
     if execution_noise is not None and execution_noise.enabled:
         expert = NoisyExpert(expert, execution_noise, seed=seed)
     report = SimRecordReport()
@@ -252,7 +257,13 @@ def episode_scenes(scene: str | list[str] | None, episodes: int) -> list[str | N
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``umift sim-record``."""
     from lerobot_umift.sim.experts.noise import ExecutionNoiseConfig
+    from lerobot_umift.sim.experts.settings import ExpertSettingError, parse_settings
 
+    try:
+        expert_settings = parse_settings(args.expert_setting)
+    except ExpertSettingError as error:
+        print(f"umift sim-record: {error}", file=sys.stderr)
+        return 2
     try:
         summary, report = sim_record(
             args.task, args.scenario, args.episodes, args.repo_id, args.root, args.image_size, args.seed,
@@ -260,7 +271,11 @@ def run(args: argparse.Namespace) -> int:
             max_attempts_per_episode=args.max_failed_seeds,
             tail_steps=args.tail_steps,
             execution_noise=ExecutionNoiseConfig(sigma_m=args.execution_noise_mm / 1000.0, tau_s=args.execution_noise_tau_s),
+            expert_settings=expert_settings,
         )
+    except ExpertSettingError as error:
+        print(f"umift sim-record: {error}", file=sys.stderr)
+        return 2
     except ExpertGaveUpError as error:
         print(f"umift sim-record: {error}", file=sys.stderr)
         return 1
@@ -309,5 +324,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="give up after the expert fails this many seeds in a row (each failed seed is replaced by the next; default 5)",
     )
     parser.add_argument("--execution-noise-tau-s", type=float, default=0.5, help="correlation time of that offset (s)")
+    parser.add_argument(
+        "--expert-setting",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a field of the task's expert config (repeatable), e.g. align_first=true for the bulb; "
+        "a wrong name lists the fields",
+    )
     parser.add_argument("--push-to-hub", action="store_true", help="push the dataset to the Hugging Face Hub afterwards")
     parser.set_defaults(func=run)

@@ -81,3 +81,23 @@ def test_an_expert_that_keeps_failing_stops_with_the_fix_named(tmp_path, hf_home
     assert json.loads((root / "meta" / "info.json").read_text())["total_episodes"] == 0  # finalised, not left half-written
     with pytest.raises(ValueError, match="--max-failed-seeds"):
         umift(["sim-record", "--max-failed-seeds", "0", "--repo-id", "local/x", "--root", str(tmp_path / "x")])
+
+
+def test_expert_settings_reach_the_expert_and_a_wrong_name_records_nothing(tmp_path, hf_home, capsys):
+    """``--expert-setting align_first=true`` slows the bulb's sideways approach: the episode is longer than the default's."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    lengths = {}
+    for name, settings in (("direct", []), ("align", ["--expert-setting", "align_first=true"])):
+        root = tmp_path / name
+        args = ["sim-record", "--task", "BulbInsertion-v0", "--episodes", "1", "--seed", "3", *settings]
+        assert umift([*args, "--repo-id", f"local/{name}", "--root", str(root), "--image-size", "32"]) == 0
+        lengths[name] = LeRobotDataset(f"local/{name}", root=root).num_frames
+    assert lengths["align"] > lengths["direct"] + 5
+
+    root = tmp_path / "typo"
+    rc = umift(["sim-record", "--task", "BulbInsertion-v0", "--expert-setting", "align_frist=true",
+                "--repo-id", "local/typo", "--root", str(root)])
+    assert rc == 2
+    assert "has no setting align_frist; its settings are:" in capsys.readouterr().err
+    assert not root.exists()

@@ -59,6 +59,34 @@ def test_expert_seats_the_bulb_and_it_lights_in_info_and_render():
     env.close()
 
 
+def _bulb_path(env, seed: int, **config) -> tuple[dict, np.ndarray, np.ndarray]:
+    """One expert episode: its final info, and per step the bulb axis's sideways offset from the socket and its height."""
+    expert = BulbExpert(BulbExpertConfig(**config), seed=seed)
+    env.reset(seed=seed)
+    expert.reset(env)
+    offsets, heights = [], []
+    for _ in range(env.task_impl.max_episode_steps):
+        _, _, terminated, truncated, info = env.step(expert.act())
+        offsets.append(info["bulb_axis_offset_m"])
+        heights.append(env.privileged_state()["world_T_bulb"][2, 3])
+        if terminated or truncated:
+            break
+    return info, np.array(offsets), np.array(heights)
+
+
+def test_align_first_lines_the_bulb_up_before_it_comes_down(bulb_env):
+    direct_info, direct_offsets, _ = _bulb_path(bulb_env, seed=3)
+    info, offsets, heights = _bulb_path(bulb_env, seed=3, align_first=True)
+    assert direct_info["is_success"] and info["is_success"]
+    assert offsets[0] > 0.01  # it starts well beside the socket
+    lined_up = int(np.argmax(offsets < 0.002))
+    # sideways only: the bulb keeps its height (within 3 mm) until it is over the socket, then comes down
+    assert np.ptp(heights[2:lined_up]) < 0.003
+    assert heights[lined_up] - heights[-1] > 0.02
+    # at 0.02 m/s instead of the carry's 0.1 m/s the sideways move takes more steps than the direct carry's
+    assert lined_up > int(np.argmax(direct_offsets < 0.002)) + 5
+
+
 def test_twisting_without_enough_push_stops_at_the_slot_walls(bulb_env):
     info, expert = run_expert(bulb_env, seed=2, max_steps=90, push_force_range_n=(4.0, 4.0))
     assert not info["lit"] and not info["is_success"]

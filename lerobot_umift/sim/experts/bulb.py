@@ -6,7 +6,8 @@ reference trajectory is planned from that estimate; every phase change is trigge
 measures (the TCP dropping, the pins clearing the collar):
 
 1. squeeze the handed-over bulb to a grasp-force target;
-2. carry it over the socket;
+2. carry it over the socket (with ``align_first``: sideways at its height until it is over the socket,
+   slowly, then straight down, as a person lines a bulb up by eye before lowering it);
 3. search: press lightly (low stiffness along the approach, virtual target below the planned
    contact) while turning in +yaw until the pins drop into the slots;
 4. push with more than the seat force until the pins are below the collar;
@@ -51,6 +52,9 @@ class BulbExpertConfig:
         stiffness_n_per_m: compliant stiffness along the approach axis.
         height_error_m: half range of the per-episode error of the socket height estimate.
         search_speed_deg_s, twist_speed_deg_s: yaw rates.
+        speed_m_s: carry speed.
+        align_first: line the bulb up over the socket at its starting height before coming down, at
+            ``align_speed_m_s``; off, the carry goes straight to the point above the socket.
         stiff: press by position offsets under stiff control instead of compliance (discrimination check).
     """
 
@@ -63,6 +67,8 @@ class BulbExpertConfig:
     search_speed_deg_s: float = 20.0
     twist_speed_deg_s: float = 25.0
     speed_m_s: float = 0.1
+    align_first: bool = False
+    align_speed_m_s: float = 0.02
     stiff: bool = False
 
     def __post_init__(self) -> None:
@@ -70,7 +76,8 @@ class BulbExpertConfig:
             low, high = getattr(self, name)
             if not (0 <= low <= high):
                 raise ValueError(f"BulbExpertConfig.{name} must be (low, high) with 0 <= low <= high, got {(low, high)}")
-        for name in ("search_force_n", "release_force_n", "stiffness_n_per_m", "search_speed_deg_s", "twist_speed_deg_s", "speed_m_s"):
+        for name in ("search_force_n", "release_force_n", "stiffness_n_per_m", "search_speed_deg_s", "twist_speed_deg_s", "speed_m_s",
+                     "align_speed_m_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"BulbExpertConfig.{name} must be positive, got {getattr(self, name)}")
         if self.height_error_m < 0:
@@ -140,10 +147,17 @@ class BulbExpert:
             if state["handed_over"] and state["grasp_force_n"] > 0.8 * self.grasp_force_n and self.phase_steps > 3:
                 self.tcp_T_bulb = np.linalg.inv(state["world_T_tcp"]) @ state["world_T_bulb"]
                 self.socket_xy = state["collar_top_m"][:2].copy()
-                self._next("carry")
+                self._next("align" if c.align_first else "carry")
             return self._action(0.0)
         # planned heights of the base bottom, from the estimated collar top
         landing = self.collar_z_estimate - (PIN_HEIGHT_M - PIN_RADIUS_M)  # pins resting on the collar top
+        if self.phase == "align":
+            over_socket = self._tcp_for_bottom(0.0)  # its x, y do not depend on the height given
+            over_socket[2, 3] = self.reference[2, 3]  # sideways only
+            self.reference, arrived = move_towards(self.reference, over_socket, c.align_speed_m_s * self.dt_s)
+            if arrived:
+                self._next("carry")
+            return self._action(0.0)
         if self.phase == "carry":
             self.reference, arrived = move_towards(self.reference, self._tcp_for_bottom(landing + 0.015), c.speed_m_s * self.dt_s)
             if arrived:

@@ -1,0 +1,71 @@
+"""``NAME=VALUE`` overrides of a scripted expert's config, as ``umift sim-record --expert-setting`` takes them.
+
+Each value is parsed by the type of the field's default (bool, int, float, or a tuple of numbers
+written ``low,high``), then the config's own ``__post_init__`` checks the ranges. A name the config
+lacks is refused with the list of the names it has.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+_TRUE = {"true", "1", "yes", "on"}
+_FALSE = {"false", "0", "no", "off"}
+
+
+class ExpertSettingError(ValueError):
+    """An ``--expert-setting`` that names no field or has a value of the wrong type."""
+
+
+def parse_setting_value(name: str, text: str, default: Any) -> Any:
+    """``text`` as a value of the same type as ``default``; raises :class:`ExpertSettingError` naming ``name``."""
+    try:
+        if isinstance(default, bool):
+            lowered = text.strip().lower()
+            if lowered not in _TRUE | _FALSE:
+                raise ValueError(text)
+            return lowered in _TRUE
+        if isinstance(default, int):
+            return int(text)
+        if isinstance(default, float):
+            return float(text)
+        if isinstance(default, tuple):
+            items = [item for item in text.split(",") if item.strip()]
+            if len(items) != len(default):
+                raise ValueError(text)
+            return tuple(type(d)(item) for d, item in zip(default, items, strict=True))
+    except ValueError:
+        shape = ",".join(type(d).__name__ for d in default) if isinstance(default, tuple) else type(default).__name__
+        raise ExpertSettingError(f"--expert-setting {name}={text}: expected {shape} (the default is {default!r})") from None
+    raise ExpertSettingError(f"--expert-setting {name}: this field ({type(default).__name__}) cannot be set from the command line")
+
+
+def parse_settings(pairs: list[str]) -> dict[str, str]:
+    """``["a=1", "b=x"]`` as ``{"a": "1", "b": "x"}``; a pair without ``=`` or given twice is refused."""
+    settings: dict[str, str] = {}
+    for pair in pairs:
+        name, sep, value = pair.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ExpertSettingError(f"--expert-setting {pair!r}: write NAME=VALUE, e.g. --expert-setting align_first=true")
+        if name in settings:
+            raise ExpertSettingError(f"--expert-setting {name} is given twice")
+        settings[name] = value.strip()
+    return settings
+
+
+def expert_config_with(config_class: type, settings: dict[str, str], task: str = "") -> Any:
+    """A ``config_class`` instance (a dataclass) with ``settings`` (field name -> text) in place of its defaults."""
+    defaults = config_class()
+    names = [f.name for f in dataclasses.fields(config_class)]
+    unknown = sorted(set(settings) - set(names))
+    if unknown:
+        raise ExpertSettingError(
+            f"the {task or config_class.__name__} expert has no setting {', '.join(unknown)}; its settings are: {', '.join(names)}"
+        )
+    values = {name: parse_setting_value(name, text, getattr(defaults, name)) for name, text in settings.items()}
+    try:
+        return dataclasses.replace(defaults, **values)
+    except ValueError as error:
+        raise ExpertSettingError(f"--expert-setting: {error}") from None
