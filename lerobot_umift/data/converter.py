@@ -56,6 +56,8 @@ class ConvertConfig:
         estimate_clock_offset: also estimate each session's residual phone clock offset from a shared
             event (a tap; see ``data.clock``) and report it (it is not applied).
         use_videos: store images as videos (as ``lerobot-record`` does by default).
+        origin: the dataset card's first paragraph, where the demonstrations came from (empty: handheld
+            sessions converted by ``umift convert``; ``umift sim-record`` names its expert and settings).
     """
 
     repo_id: str
@@ -73,6 +75,7 @@ class ConvertConfig:
     width_clip: str | None = None
     estimate_clock_offset: bool = False
     use_videos: bool = True
+    origin: str = ""
 
     def __post_init__(self) -> None:
         if "/" not in self.repo_id:
@@ -334,11 +337,11 @@ def write_episodes(episodes: list[tuple[str, EpisodeLoader]], config: ConvertCon
     try:
         for name, load in (progress_over(episodes, progress) if len(episodes) > 1 else episodes):
             report = EpisodeReport(name)
-            summary.episodes.append(report)
             try:
                 session, camera_T_tcp = load()
             except SessionError as error:
                 raise ConversionError(f"{name}: {error}") from None
+            summary.episodes.append(report)
             report.clock_offset_s = session.phone_clock_offset_s
             if config.estimate_clock_offset:
                 from lerobot_umift.data.clock import estimate_phone_offset_s
@@ -368,5 +371,6 @@ def write_episodes(episodes: list[tuple[str, EpisodeLoader]], config: ConvertCon
                 dataset.save_episode()
     finally:
         dataset.finalize()
-    write_dataset_card(Path(config.root), config, summary, wrench_block_rows(config.fps))
+        # also when a loader stops the run: the card then describes the episodes written before
+        write_dataset_card(Path(config.root), config, summary, wrench_block_rows(config.fps))
     return summary

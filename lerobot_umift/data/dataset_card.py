@@ -17,6 +17,12 @@ from lerobot_umift.features import (
     WRENCH_SAMPLE_RATE_HZ,
 )
 
+CONVERTED_ORIGIN = (
+    "Handheld UMI-FT demonstrations (a parallel-jaw gripper with a CoinFT six-axis force/torque sensor in\n"
+    "each finger and an iPhone for RGB, LiDAR depth and ARKit pose), converted with `umift convert`\n"
+    "(lerobot-umift)."
+)
+
 CARD_TEMPLATE = """---
 license: apache-2.0
 task_categories:
@@ -30,9 +36,7 @@ tags:
 
 # {repo_id}
 
-Handheld UMI-FT demonstrations (a parallel-jaw gripper with a CoinFT six-axis force/torque sensor in
-each finger and an iPhone for RGB, LiDAR depth and ARKit pose), converted with `umift convert`
-(lerobot-umift). The features are exactly those `lerobot-record --robot.type=umi_ft_handheld`
+{origin} The features are exactly those `lerobot-record --robot.type=umi_ft_handheld`
 records, so converted and live-recorded datasets can be mixed.
 
 - Episodes: {episodes}; frames: {frames}; {fps} fps; task: "{task}".
@@ -96,6 +100,7 @@ def write_dataset_card(root: Path, config, summary, rows: int) -> Path:
     saved = summary.saved
     text = CARD_TEMPLATE.format(
         repo_id=config.repo_id,
+        origin=config.origin or CONVERTED_ORIGIN,
         episodes=len(saved),
         frames=sum(e.frames for e in saved),
         fps=config.fps,

@@ -191,11 +191,13 @@ def sim_record(
                   "lower --execution-noise-mm")
     else:
         advice = "the scenario may be out of its reach: try another --scenario or --seed"
+    if expert_settings:
+        advice += f" (or check --expert-setting {', '.join(f'{k}={v}' for k, v in expert_settings.items())})"
 
     def loader(episode: int):
         env = env_for(episode)
         outcomes = []
-        for _ in range(max_attempts_per_episode):
+        for attempt in range(1, max_attempts_per_episode + 1):
             episode_seed = next_seed[0]
             next_seed[0] += 1
             session, info = record_episode(env, expert, episode_seed, tail_steps=tail_steps)
@@ -207,7 +209,8 @@ def sim_record(
             report.failed_seeds.append(episode_seed)
             reason = info.get("failure") or "no success"
             outcomes.append(f"{episode_seed}: {reason}")
-            logger.warning("expert failed on seed %d (%s): trying the next seed", episode_seed, reason)
+            if attempt < max_attempts_per_episode:
+                logger.warning("expert failed on seed %d (%s): trying the next seed", episode_seed, reason)
         kept = len(report.kept_seeds)
         where = (
             f"The {kept} episode(s) recorded before are kept in {root}, a finished LeRobotDataset ready to label; "
@@ -226,6 +229,7 @@ def sim_record(
         image_height=image_size,
         image_width=image_size,
         task=env.unwrapped.task_description,
+        origin=sim_origin(task, scenario, scene, seed, execution_noise, expert_settings or {}),
     )
     names = [f"{task}/{scenario or 'normal'}/{scene_of_episode[i] or 'lab'}/{i}" for i in range(episodes)]
     try:
@@ -234,6 +238,29 @@ def sim_record(
         for open_env in envs.values():
             open_env.close()
     return summary, report
+
+
+def sim_origin(
+    task: str,
+    scenario: str | None,
+    scene: str | list[str] | None,
+    seed: int,
+    execution_noise: ExecutionNoiseConfig | None,
+    expert_settings: dict[str, str],
+) -> str:
+    """The dataset card's account of a ``umift sim-record`` run: what to pass to record it again."""
+    scenes = scene if isinstance(scene, str) else ",".join(scene) if scene else "lab"
+    noise = (
+        f"{1000 * execution_noise.sigma_m:g} mm of execution noise (tau {execution_noise.tau_s:g} s)"
+        if execution_noise is not None and execution_noise.enabled
+        else "no execution noise"
+    )
+    settings = ", ".join(f"`{name}={value}`" for name, value in expert_settings.items()) or "none (the defaults)"
+    return (
+        f"Simulated UMI-FT demonstrations of `{task}` (scenario `{scenario or 'normal'}`, scene `{scenes}`) by its\n"
+        f"scripted expert, recorded with `umift sim-record` (lerobot-umift): first seed {seed}, {noise},\n"
+        f"expert settings {settings}."
+    )
 
 
 def episode_scenes(scene: str | list[str] | None, episodes: int) -> list[str | None]:

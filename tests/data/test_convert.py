@@ -67,6 +67,7 @@ def test_a_folder_of_sessions_becomes_one_episode_each_with_every_force_sample(t
     assert 250 < item["observation.images.depth"].min() and item["observation.images.depth"].max() < 600  # mm
     card = (tmp_path / "ds" / "README.md").read_text()
     assert "wrench_block.RR" in card and "sensor frame" in card and "Episodes: 2" in card
+    assert "converted with `umift convert`" in card
 
 
 def test_features_equal_a_lerobot_record_recording_of_the_same_session(tmp_path, hf_home):

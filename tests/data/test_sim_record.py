@@ -66,7 +66,7 @@ def test_sim_record_over_several_scenes(tmp_path, hf_home, capsys):
     assert LeRobotDataset("local/bulb_wild", root=root).num_episodes == 2
 
 
-def test_an_expert_that_keeps_failing_stops_with_the_fix_named(tmp_path, hf_home, capsys):
+def test_an_expert_that_keeps_failing_stops_with_the_fix_named(tmp_path, hf_home, capsys, caplog):
     """50 mm of execution noise makes the bulb expert drop the bulb: the command says which flag to lower."""
     import json
 
@@ -79,6 +79,8 @@ def test_an_expert_that_keeps_failing_stops_with_the_fix_named(tmp_path, hf_home
     assert rc == 1
     assert "failed 1 seed(s) in a row (0: " in err and "lower --execution-noise-mm" in err and str(root) in err
     assert json.loads((root / "meta" / "info.json").read_text())["total_episodes"] == 0  # finalised, not left half-written
+    assert "Episodes: 0; frames: 0" in (root / "README.md").read_text()  # and its card says what it holds
+    assert "trying the next seed" not in caplog.text  # the only seed it may try was its last
     with pytest.raises(ValueError, match="--max-failed-seeds"):
         umift(["sim-record", "--max-failed-seeds", "0", "--repo-id", "local/x", "--root", str(tmp_path / "x")])
 
@@ -94,6 +96,9 @@ def test_expert_settings_reach_the_expert_and_a_wrong_name_records_nothing(tmp_p
         assert umift([*args, "--repo-id", f"local/{name}", "--root", str(root), "--image-size", "32"]) == 0
         lengths[name] = LeRobotDataset(f"local/{name}", root=root).num_frames
     assert lengths["align"] > lengths["direct"] + 5
+    card = (tmp_path / "align" / "README.md").read_text()
+    assert "recorded with `umift sim-record`" in card and "first seed 3" in card and "`align_first=true`" in card
+    assert "expert settings none (the defaults)" in (tmp_path / "direct" / "README.md").read_text()
 
     root = tmp_path / "typo"
     rc = umift(["sim-record", "--task", "BulbInsertion-v0", "--expert-setting", "align_frist=true",
