@@ -320,6 +320,8 @@ def run(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``umift sim-record``."""
+    from lerobot_umift.sim.experts.settings import add_expert_setting_argument
+
     parser = subparsers.add_parser("sim-record", help="record scripted-expert demonstrations in simulation as a LeRobotDataset")
     parser.add_argument("--task", default="WhiteboardWipe-v0", help="task name (gym_umift/<task>)")
     parser.add_argument("--scenario", default=None, help="scenario (default: normal)")
@@ -351,13 +353,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="give up after the expert fails this many seeds in a row (each failed seed is replaced by the next; default 5)",
     )
     parser.add_argument("--execution-noise-tau-s", type=float, default=0.5, help="correlation time of that offset (s)")
-    parser.add_argument(
-        "--expert-setting",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="override a field of the task's expert config (repeatable), e.g. align_first=true for the bulb; "
-        "a wrong name lists the fields",
-    )
+    add_expert_setting_argument(parser)
     parser.add_argument("--push-to-hub", action="store_true", help="push the dataset to the Hugging Face Hub afterwards")
     parser.set_defaults(func=run)

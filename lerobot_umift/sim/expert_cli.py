@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -46,12 +47,18 @@ def run(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import lerobot_umift.sim  # noqa: F401 - registers the envs
-    from lerobot_umift.sim.experts import EXPERTS, run_episode
+    from lerobot_umift.sim.experts import EXPERT_CONFIGS, EXPERTS, run_episode
+    from lerobot_umift.sim.experts.settings import ExpertSettingError, expert_config_with, parse_settings
     from lerobot_umift.sim.tasks.base import UnknownNameError, task_class
 
     task_class(args.task)
     if args.task not in EXPERTS:
         raise UnknownNameError(f"no scripted expert for {args.task}; experts exist for: {', '.join(sorted(EXPERTS))}")
+    try:
+        config = expert_config_with(EXPERT_CONFIGS[args.task], parse_settings(args.expert_setting), args.task)
+    except ExpertSettingError as error:
+        print(f"umift sim-expert: {error}", file=sys.stderr)
+        return 2
     env = gym.make(
         f"gym_umift/{args.task}",
         scenario=args.scenario,
@@ -60,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
         cameras=not args.no_cameras,
         scene=args.scene,
     )
-    expert = EXPERTS[args.task](seed=args.seed)
+    expert = EXPERTS[args.task](config, seed=args.seed)
     successes = 0
     start = time.perf_counter()
     video = Path(args.video) if args.video else None
@@ -87,6 +94,8 @@ def run(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``umift sim-expert``."""
+    from lerobot_umift.sim.experts.settings import add_expert_setting_argument
+
     parser = subparsers.add_parser("sim-expert", help="roll the scripted expert on a simulated task, print its success rate, write an mp4")
     parser.add_argument("--task", default="WhiteboardWipe-v0", help="task name (gym_umift/<task>)")
     parser.add_argument("--scenario", default=None, help="scenario (default: the task's first, normal)")
@@ -96,4 +105,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--image-size", type=int, default=96, help="wrist camera size of the observations")
     parser.add_argument("--no-cameras", action="store_true", help="skip observation rendering (faster)")
     parser.add_argument("--scene", default="lab", help="surroundings: lab, wild_00 .. wild_14, wild_test")
+    add_expert_setting_argument(parser)
     parser.set_defaults(func=run)

@@ -27,6 +27,20 @@ def test_sim_expert_unknown_task_lists_the_valid_ones():
         main(["sim-expert", "--task", "Juggling-v0", "--episodes", "1"])
 
 
+def test_sim_expert_takes_expert_settings_and_names_a_wrong_one(capsys):
+    """The aligned bulb approach is slower: its episode takes more steps than the default's on the same seed."""
+    args = ["sim-expert", "--task", "BulbInsertion-v0", "--episodes", "1", "--seed", "3", "--no-cameras", "--video", ""]
+    steps = {}
+    for name, settings in (("direct", []), ("align", ["--expert-setting", "align_first=1"])):
+        assert main([*args, *settings]) == 0
+        line = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("episode"))
+        assert "success" in line
+        steps[name] = int(line.split("steps")[1].split()[0])
+    assert steps["align"] > steps["direct"] + 5
+    assert main([*args, "--expert-setting", "search_force_n=-1"]) == 2
+    assert "BulbExpertConfig.search_force_n must be positive" in capsys.readouterr().err
+
+
 def test_gl_backend_respects_the_users_choice(monkeypatch):
     monkeypatch.setenv("MUJOCO_GL", "osmesa")
     assert select_gl_backend() == "osmesa"

@@ -7,6 +7,7 @@ lacks is refused with the list of the names it has.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 from typing import Any
 
@@ -69,3 +70,15 @@ def expert_config_with(config_class: type, settings: dict[str, str], task: str =
         return dataclasses.replace(defaults, **values)
     except ValueError as error:
         raise ExpertSettingError(f"--expert-setting: {error}") from None
+
+
+def add_expert_setting_argument(parser: argparse.ArgumentParser) -> None:
+    """``--expert-setting NAME=VALUE`` (repeatable), as ``umift sim-expert`` and ``umift sim-record`` take it."""
+    parser.add_argument(
+        "--expert-setting",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a field of the task's expert config (repeatable), e.g. align_first=true for the bulb; "
+        "a wrong name lists the fields",
+    )
