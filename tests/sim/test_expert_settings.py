@@ -18,6 +18,15 @@ def test_values_take_the_type_of_the_field_default():
     assert config.search_force_n == BulbExpertConfig().search_force_n  # the rest keep their defaults
 
 
+def test_a_field_that_defaults_to_none_takes_its_annotated_type():
+    assert expert_config_with(SkewerExpertConfig, {"grasp_force_override_n": "0"}).grasp_force_override_n == 0.0
+    assert expert_config_with(SkewerExpertConfig, {"grasp_force_override_n": "None"}).grasp_force_override_n is None
+    with pytest.raises(ExpertSettingError, match=r"grasp_force_override_n=soft: expected float \(the default is None\)"):
+        expert_config_with(SkewerExpertConfig, {"grasp_force_override_n": "soft"})
+    with pytest.raises(ExpertSettingError, match="must be >= 0 or None"):
+        expert_config_with(SkewerExpertConfig, {"grasp_force_override_n": "-1"})
+
+
 def test_no_settings_is_the_default_config_of_every_task():
     for task, config_class in EXPERT_CONFIGS.items():
         assert expert_config_with(config_class, {}, task) == config_class()

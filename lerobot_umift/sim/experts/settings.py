@@ -1,7 +1,8 @@
 """``NAME=VALUE`` overrides of a scripted expert's config, as ``umift sim-record --expert-setting`` takes them.
 
 Each value is parsed by the type of the field's default (bool, int, float, or a tuple of numbers
-written ``low,high``), then the config's own ``__post_init__`` checks the ranges. A name the config
+written ``low,high``; a field that defaults to ``None`` by its annotated type, and ``none`` sets it
+back), then the config's own ``__post_init__`` checks the ranges. A name the config
 lacks is refused with the list of the names it has.
 """
 
@@ -9,6 +10,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import types
+import typing
 from typing import Any
 
 _TRUE = {"true", "1", "yes", "on"}
@@ -19,8 +22,12 @@ class ExpertSettingError(ValueError):
     """An ``--expert-setting`` that names no field or has a value of the wrong type."""
 
 
-def parse_setting_value(name: str, text: str, default: Any) -> Any:
-    """``text`` as a value of the same type as ``default``; raises :class:`ExpertSettingError` naming ``name``."""
+def parse_setting_value(name: str, text: str, default: Any, shown_default: Any = ...) -> Any:
+    """``text`` as a value of the same type as ``default``; raises :class:`ExpertSettingError` naming ``name``.
+
+    ``shown_default``: the default the error message quotes, when ``default`` only stands for its type.
+    """
+    shown = default if shown_default is ... else shown_default
     try:
         if isinstance(default, bool):
             lowered = text.strip().lower()
@@ -38,8 +45,17 @@ def parse_setting_value(name: str, text: str, default: Any) -> Any:
             return tuple(type(d)(item) for d, item in zip(default, items, strict=True))
     except ValueError:
         shape = ",".join(type(d).__name__ for d in default) if isinstance(default, tuple) else type(default).__name__
-        raise ExpertSettingError(f"--expert-setting {name}={text}: expected {shape} (the default is {default!r})") from None
+        raise ExpertSettingError(f"--expert-setting {name}={text}: expected {shape} (the default is {shown!r})") from None
     raise ExpertSettingError(f"--expert-setting {name}: this field ({type(default).__name__}) cannot be set from the command line")
+
+
+def _example_of(annotation: Any) -> Any:
+    """A value of the non-None type of an ``X | None`` annotation (``0.0`` for ``float | None``), to parse by."""
+    if typing.get_origin(annotation) in (typing.Union, types.UnionType):
+        kinds = [kind for kind in typing.get_args(annotation) if kind is not type(None)]
+        if len(kinds) == 1 and kinds[0] in (bool, int, float):
+            return kinds[0]()
+    return None
 
 
 def parse_settings(pairs: list[str]) -> dict[str, str]:
@@ -65,7 +81,16 @@ def expert_config_with(config_class: type, settings: dict[str, str], task: str =
         raise ExpertSettingError(
             f"the {task or config_class.__name__} expert has no setting {', '.join(unknown)}; its settings are: {', '.join(names)}"
         )
-    values = {name: parse_setting_value(name, text, getattr(defaults, name)) for name, text in settings.items()}
+    hints = typing.get_type_hints(config_class)
+    values = {}
+    for name, text in settings.items():
+        default = getattr(defaults, name)
+        if default is None and text.lower() == "none":
+            values[name] = None
+        elif default is None:
+            values[name] = parse_setting_value(name, text, _example_of(hints.get(name)), shown_default=None)
+        else:
+            values[name] = parse_setting_value(name, text, default)
     try:
         return dataclasses.replace(defaults, **values)
     except ValueError as error:
