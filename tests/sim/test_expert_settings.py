@@ -45,6 +45,8 @@ def test_an_unknown_name_lists_the_settings_the_expert_has():
         ({"align_first": "maybe"}, "align_first=maybe: expected bool"),
         ({"align_speed_m_s": "fast"}, "align_speed_m_s=fast: expected float"),
         ({"grasp_force_range_n": "20"}, "grasp_force_range_n=20: expected float,float"),
+        ({"align_speed_m_s": "nan"}, "align_speed_m_s=nan: expected float"),
+        ({"grasp_force_range_n": "20,inf"}, "grasp_force_range_n=20,inf: expected float,float"),
         ({"align_speed_m_s": "0"}, "align_speed_m_s must be positive"),  # the config's own range check
         ({"push_force_range_n": "26,23"}, "push_force_range_n must be"),
     ],

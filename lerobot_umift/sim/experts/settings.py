@@ -1,7 +1,7 @@
 """``NAME=VALUE`` overrides of a scripted expert's config, as ``umift sim-record --expert-setting`` takes them.
 
 Each value is parsed by the type of the field's default (bool, int, float, or a tuple of numbers
-written ``low,high``; a field that defaults to ``None`` by its annotated type, and ``none`` sets it
+written ``low,high``; numbers must be finite; a field that defaults to ``None`` by its annotated type, and ``none`` sets it
 back), then the config's own ``__post_init__`` checks the ranges. A name the config
 lacks is refused with the list of the names it has.
 """
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import types
 import typing
 from typing import Any
@@ -20,6 +21,12 @@ _FALSE = {"false", "0", "no", "off"}
 
 class ExpertSettingError(ValueError):
     """An ``--expert-setting`` that names no field or has a value of the wrong type."""
+
+
+def _finite(value: float) -> float:
+    if not math.isfinite(value):
+        raise ValueError(value)
+    return value
 
 
 def parse_setting_value(name: str, text: str, default: Any, shown_default: Any = ...) -> Any:
@@ -37,12 +44,12 @@ def parse_setting_value(name: str, text: str, default: Any, shown_default: Any =
         if isinstance(default, int):
             return int(text)
         if isinstance(default, float):
-            return float(text)
+            return _finite(float(text))
         if isinstance(default, tuple):
             items = [item for item in text.split(",") if item.strip()]
             if len(items) != len(default):
                 raise ValueError(text)
-            return tuple(type(d)(item) for d, item in zip(default, items, strict=True))
+            return tuple(_finite(type(d)(item)) for d, item in zip(default, items, strict=True))
     except ValueError:
         shape = ",".join(type(d).__name__ for d in default) if isinstance(default, tuple) else type(default).__name__
         raise ExpertSettingError(f"--expert-setting {name}={text}: expected {shape} (the default is {shown!r})") from None
