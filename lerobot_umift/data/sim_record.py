@@ -156,17 +156,14 @@ def sim_record(
 
     import lerobot_umift.sim  # noqa: F401 - registers the envs
     from lerobot_umift.data.converter import ConvertConfig, write_episodes
-    from lerobot_umift.sim.experts import EXPERT_CONFIGS, EXPERTS
     from lerobot_umift.sim.experts.noise import NoisyExpert
-    from lerobot_umift.sim.experts.settings import expert_config_with
-    from lerobot_umift.sim.tasks.base import UnknownNameError, task_class
+    from lerobot_umift.sim.experts.settings import make_expert
+    from lerobot_umift.sim.tasks.base import task_class
 
     if max_attempts_per_episode < 1:
         raise ValueError(f"max_attempts_per_episode (--max-failed-seeds) must be at least 1, got {max_attempts_per_episode}")
     task_class(task)
-    if task not in EXPERTS:
-        raise UnknownNameError(f"no scripted expert for {task}; experts exist for: {', '.join(sorted(EXPERTS))}")
-    expert_config = expert_config_with(EXPERT_CONFIGS[task], expert_settings or {}, task)
+    expert = make_expert(task, expert_settings, seed=seed)  # before anything is written: a bad setting stops here
     scene_of_episode = episode_scenes(scene, episodes)
     kwargs = {"scenario": scenario, "observation_height": image_size, "observation_width": image_size}
     envs: dict[str | None, object] = {}
@@ -181,12 +178,10 @@ def sim_record(
         return envs[name]
 
     env = env_for(0)
-    expert = EXPERTS[task](expert_config, seed=seed)
-    if execution_noise is not None and execution_noise.enabled:
-        expert = NoisyExpert(expert, execution_noise, seed=seed)
     report = SimRecordReport()
     next_seed = [seed]
     if execution_noise is not None and execution_noise.enabled:
+        expert = NoisyExpert(expert, execution_noise, seed=seed)
         advice = (f"its {1000 * execution_noise.sigma_m:g} mm of execution noise may push it past what it can recover from: "
                   "lower --execution-noise-mm")
     else:
@@ -287,18 +282,13 @@ def run(args: argparse.Namespace) -> int:
     from lerobot_umift.sim.experts.settings import ExpertSettingError, parse_settings
 
     try:
-        expert_settings = parse_settings(args.expert_setting)
-    except ExpertSettingError as error:
-        print(f"umift sim-record: {error}", file=sys.stderr)
-        return 2
-    try:
         summary, report = sim_record(
             args.task, args.scenario, args.episodes, args.repo_id, args.root, args.image_size, args.seed,
             args.scene.split(",") if args.scene and "," in args.scene else args.scene,
             max_attempts_per_episode=args.max_failed_seeds,
             tail_steps=args.tail_steps,
             execution_noise=ExecutionNoiseConfig(sigma_m=args.execution_noise_mm / 1000.0, tau_s=args.execution_noise_tau_s),
-            expert_settings=expert_settings,
+            expert_settings=parse_settings(args.expert_setting),
         )
     except ExpertSettingError as error:
         print(f"umift sim-record: {error}", file=sys.stderr)

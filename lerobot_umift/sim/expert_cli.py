@@ -47,15 +47,13 @@ def run(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import lerobot_umift.sim  # noqa: F401 - registers the envs
-    from lerobot_umift.sim.experts import EXPERT_CONFIGS, EXPERTS, run_episode
-    from lerobot_umift.sim.experts.settings import ExpertSettingError, expert_config_with, parse_settings
-    from lerobot_umift.sim.tasks.base import UnknownNameError, task_class
+    from lerobot_umift.sim.experts import run_episode
+    from lerobot_umift.sim.experts.settings import ExpertSettingError, make_expert, parse_settings
+    from lerobot_umift.sim.tasks.base import task_class
 
     task_class(args.task)
-    if args.task not in EXPERTS:
-        raise UnknownNameError(f"no scripted expert for {args.task}; experts exist for: {', '.join(sorted(EXPERTS))}")
     try:
-        config = expert_config_with(EXPERT_CONFIGS[args.task], parse_settings(args.expert_setting), args.task)
+        expert = make_expert(args.task, parse_settings(args.expert_setting), seed=args.seed)
     except ExpertSettingError as error:
         print(f"umift sim-expert: {error}", file=sys.stderr)
         return 2
@@ -67,7 +65,6 @@ def run(args: argparse.Namespace) -> int:
         cameras=not args.no_cameras,
         scene=args.scene,
     )
-    expert = EXPERTS[args.task](config, seed=args.seed)
     successes = 0
     start = time.perf_counter()
     video = Path(args.video) if args.video else None

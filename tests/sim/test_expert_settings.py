@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from lerobot_umift.sim.experts import EXPERT_CONFIGS, BulbExpertConfig, SkewerExpertConfig
+from lerobot_umift.sim.experts import EXPERTS, BulbExpertConfig, SkewerExpertConfig
 from lerobot_umift.sim.experts.settings import ExpertSettingError, expert_config_with, parse_settings
 
 
@@ -28,8 +28,8 @@ def test_a_field_that_defaults_to_none_takes_its_annotated_type():
 
 
 def test_no_settings_is_the_default_config_of_every_task():
-    for task, config_class in EXPERT_CONFIGS.items():
-        assert expert_config_with(config_class, {}, task) == config_class()
+    for task, expert_class in EXPERTS.items():
+        assert expert_config_with(expert_class.config_class, {}, task) == expert_class().config
 
 
 def test_an_unknown_name_lists_the_settings_the_expert_has():

@@ -87,8 +87,10 @@ class BulbExpertConfig:
 class BulbExpert:
     """Call :meth:`reset` after ``env.reset``, then :meth:`act` once per step."""
 
+    config_class = BulbExpertConfig  # what ``umift sim-record --expert-setting`` sets
+
     def __init__(self, config: BulbExpertConfig | None = None, seed: int | None = None) -> None:
-        self.config = config or BulbExpertConfig()
+        self.config = config or self.config_class()
         self.rng = np.random.default_rng(seed)
 
     def reset(self, env) -> None:

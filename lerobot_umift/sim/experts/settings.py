@@ -1,9 +1,9 @@
 """``NAME=VALUE`` overrides of a scripted expert's config, as ``umift sim-record --expert-setting`` takes them.
 
 Each value is parsed by the type of the field's default (bool, int, float, or a tuple of numbers
-written ``low,high``; numbers must be finite; a field that defaults to ``None`` by its annotated type, and ``none`` sets it
-back), then the config's own ``__post_init__`` checks the ranges. A name the config
-lacks is refused with the list of the names it has.
+written ``low,high``; numbers must be finite; a field that defaults to ``None`` by its annotated
+type, and ``none`` sets it back), then the config's own ``__post_init__`` checks the ranges. A name
+the config lacks is refused with the list of the names it has.
 """
 
 from __future__ import annotations
@@ -29,31 +29,28 @@ def _finite(value: float) -> float:
     return value
 
 
-def parse_setting_value(name: str, text: str, default: Any, shown_default: Any = ...) -> Any:
-    """``text`` as a value of the same type as ``default``; raises :class:`ExpertSettingError` naming ``name``.
-
-    ``shown_default``: the default the error message quotes, when ``default`` only stands for its type.
-    """
-    shown = default if shown_default is ... else shown_default
+def parse_setting_value(name: str, text: str, example: Any, default: Any) -> Any:
+    """``text`` as a value of the same type as ``example`` (the field's default, or a value of its annotated type
+    when the default is ``None``); raises :class:`ExpertSettingError` naming ``name`` and quoting ``default``."""
     try:
-        if isinstance(default, bool):
+        if isinstance(example, bool):
             lowered = text.strip().lower()
             if lowered not in _TRUE | _FALSE:
                 raise ValueError(text)
             return lowered in _TRUE
-        if isinstance(default, int):
+        if isinstance(example, int):
             return int(text)
-        if isinstance(default, float):
+        if isinstance(example, float):
             return _finite(float(text))
-        if isinstance(default, tuple):
+        if isinstance(example, tuple):
             items = [item for item in text.split(",") if item.strip()]
-            if len(items) != len(default):
+            if len(items) != len(example):
                 raise ValueError(text)
-            return tuple(_finite(type(d)(item)) for d, item in zip(default, items, strict=True))
+            return tuple(_finite(type(d)(item)) for d, item in zip(example, items, strict=True))
     except ValueError:
-        shape = ",".join(type(d).__name__ for d in default) if isinstance(default, tuple) else type(default).__name__
-        raise ExpertSettingError(f"--expert-setting {name}={text}: expected {shape} (the default is {shown!r})") from None
-    raise ExpertSettingError(f"--expert-setting {name}: this field ({type(default).__name__}) cannot be set from the command line")
+        shape = ",".join(type(d).__name__ for d in example) if isinstance(example, tuple) else type(example).__name__
+        raise ExpertSettingError(f"--expert-setting {name}={text}: expected {shape} (the default is {default!r})") from None
+    raise ExpertSettingError(f"--expert-setting {name}: this field ({type(example).__name__}) cannot be set from the command line")
 
 
 def _example_of(annotation: Any) -> Any:
@@ -94,14 +91,27 @@ def expert_config_with(config_class: type, settings: dict[str, str], task: str =
         default = getattr(defaults, name)
         if default is None and text.lower() == "none":
             values[name] = None
-        elif default is None:
-            values[name] = parse_setting_value(name, text, _example_of(hints.get(name)), shown_default=None)
         else:
-            values[name] = parse_setting_value(name, text, default)
+            example = _example_of(hints.get(name)) if default is None else default
+            values[name] = parse_setting_value(name, text, example, default)
     try:
         return dataclasses.replace(defaults, **values)
     except ValueError as error:
         raise ExpertSettingError(f"--expert-setting: {error}") from None
+
+
+def make_expert(task: str, settings: dict[str, str] | None = None, seed: int | None = None):
+    """The scripted expert of ``task`` with ``settings`` applied to its config (``expert.config_class``).
+
+    Raises ``UnknownNameError`` listing the tasks with an expert, or :class:`ExpertSettingError`.
+    """
+    from lerobot_umift.sim.experts import EXPERTS
+    from lerobot_umift.sim.tasks.base import UnknownNameError
+
+    if task not in EXPERTS:
+        raise UnknownNameError(f"no scripted expert for {task}; experts exist for: {', '.join(sorted(EXPERTS))}")
+    expert_class = EXPERTS[task]
+    return expert_class(expert_config_with(expert_class.config_class, settings or {}, task), seed=seed)
 
 
 def add_expert_setting_argument(parser: argparse.ArgumentParser) -> None:

@@ -63,8 +63,10 @@ class SkewerExpertConfig:
 class SkewerExpert:
     """Call :meth:`reset` after ``env.reset``, then :meth:`act` once per step."""
 
+    config_class = SkewerExpertConfig  # what ``umift sim-record --expert-setting`` sets
+
     def __init__(self, config: SkewerExpertConfig | None = None, seed: int | None = None) -> None:
-        self.config = config or SkewerExpertConfig()
+        self.config = config or self.config_class()
         self.rng = np.random.default_rng(seed)
 
     def reset(self, env) -> None:

@@ -46,8 +46,10 @@ class WipeExpertConfig:
 class WipeExpert:
     """Call :meth:`reset` after ``env.reset``, then :meth:`act` once per step."""
 
+    config_class = WipeExpertConfig  # what ``umift sim-record --expert-setting`` sets
+
     def __init__(self, config: WipeExpertConfig | None = None, seed: int | None = None) -> None:
-        self.config = config or WipeExpertConfig()
+        self.config = config or self.config_class()
         self.rng = np.random.default_rng(seed)
 
     def reset(self, env) -> None:
