@@ -224,7 +224,7 @@ def sim_record(
         image_height=image_size,
         image_width=image_size,
         task=env.unwrapped.task_description,
-        origin=sim_origin(task, scenario, scene, seed, execution_noise, expert_settings or {}),
+        origin=sim_origin(task, scenario, scene, seed, execution_noise, expert_settings or {}, tail_steps),
     )
     names = [f"{task}/{scenario or 'normal'}/{scene_of_episode[i] or 'lab'}/{i}" for i in range(episodes)]
     try:
@@ -242,6 +242,7 @@ def sim_origin(
     seed: int,
     execution_noise: ExecutionNoiseConfig | None,
     expert_settings: dict[str, str],
+    tail_steps: int = DEFAULT_TAIL_STEPS,
 ) -> str:
     """The dataset card's account of a ``umift sim-record`` run: what to pass to record it again."""
     scenes = scene if isinstance(scene, str) else ",".join(scene) if scene else "lab"
@@ -254,7 +255,7 @@ def sim_origin(
     return (
         f"Simulated UMI-FT demonstrations of `{task}` (scenario `{scenario or 'normal'}`, scene `{scenes}`) by its\n"
         f"scripted expert, recorded with `umift sim-record` (lerobot-umift): first seed {seed}, {noise},\n"
-        f"expert settings {settings}."
+        f"{tail_steps} tail steps after the first success (`--tail-steps`), expert settings {settings}."
     )
 
 

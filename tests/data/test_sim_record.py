@@ -7,6 +7,7 @@ import pytest
 
 from lerobot_umift.cli import main as umift
 from lerobot_umift.data.dataset_features import handheld_dataset_features
+from lerobot_umift.data.sim_record import DEFAULT_TAIL_STEPS
 from lerobot_umift.features import block_rows_from_names, split_raw_state
 
 
@@ -86,11 +87,14 @@ def test_an_expert_that_keeps_failing_stops_with_the_fix_named(tmp_path, hf_home
 
 
 def test_expert_settings_reach_the_expert_and_a_wrong_name_records_nothing(tmp_path, hf_home, capsys):
-    """``--expert-setting align_first=true`` slows the bulb's sideways approach: the episode is longer than the default's."""
+    """``--expert-setting align_first=true`` slows the bulb's sideways approach: the episode is longer than the default's.
+
+    Each dataset card records the settings and the tail steps it was recorded with.
+    """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     lengths = {}
-    for name, settings in (("direct", []), ("align", ["--expert-setting", "align_first=true"])):
+    for name, settings in (("direct", ["--tail-steps", "7"]), ("align", ["--expert-setting", "align_first=true"])):
         root = tmp_path / name
         args = ["sim-record", "--task", "BulbInsertion-v0", "--episodes", "1", "--seed", "3", *settings]
         assert umift([*args, "--repo-id", f"local/{name}", "--root", str(root), "--image-size", "32"]) == 0
@@ -98,7 +102,9 @@ def test_expert_settings_reach_the_expert_and_a_wrong_name_records_nothing(tmp_p
     assert lengths["align"] > lengths["direct"] + 5
     card = (tmp_path / "align" / "README.md").read_text()
     assert "recorded with `umift sim-record`" in card and "first seed 3" in card and "`align_first=true`" in card
-    assert "expert settings none (the defaults)" in (tmp_path / "direct" / "README.md").read_text()
+    assert f"{DEFAULT_TAIL_STEPS} tail steps after the first success" in card
+    direct_card = (tmp_path / "direct" / "README.md").read_text()
+    assert "expert settings none (the defaults)" in direct_card and "7 tail steps after the first success" in direct_card
 
     root = tmp_path / "typo"
     rc = umift(["sim-record", "--task", "BulbInsertion-v0", "--expert-setting", "align_frist=true",
