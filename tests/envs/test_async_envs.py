@@ -33,5 +33,6 @@ def test_async_vector_env_matches_the_sync_one():
     sync_states, sync_rgb = roll(config.create_envs(n_envs=2, use_async_envs=False)["umift"][0], [3, 4])
     async_states, async_rgb = roll(config.create_envs(n_envs=2, use_async_envs=True)["umift"][0], [3, 4])
     assert async_rgb.shape == (2, 32, 32, 3)
+    np.testing.assert_array_equal(async_rgb, sync_rgb)  # the same scenes, rendered in the worker processes
     np.testing.assert_allclose(async_states, sync_states, atol=1e-6)
     assert not np.allclose(sync_states[0, 0], sync_states[0, 1])  # two seeds, two different episodes
