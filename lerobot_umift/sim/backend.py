@@ -111,7 +111,6 @@ class MujocoBackend:
         self._max_lead_m = float(sim.robot_config.max_finger_force_n) / finger_kp
         self._sample_period_s = 1.0 / self.config.sensors.sample_rate_hz
         self._connected = False
-        self._ticks = 0
         self._bind_views()
         self._dls_gain: np.ndarray | None = None
         self._reset_buffers()
@@ -127,6 +126,9 @@ class MujocoBackend:
         self._connected = False
 
     def _reset_buffers(self) -> None:
+        # The tick count sets when the servo Jacobian is recomputed: counted from each reset, so an episode
+        # does not depend on where the one before it stopped (a safety stop ends it mid-step).
+        self._ticks = 0
         self._world_T_command: np.ndarray | None = None
         self._world_T_hold: np.ndarray | None = None
         self._opening_speed_m_s = 0.0

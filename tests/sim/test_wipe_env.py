@@ -267,6 +267,32 @@ def test_safety_stop_ends_the_episode_with_the_event():
     env.close()
 
 
+def test_an_episode_after_a_safety_stop_is_the_one_a_fresh_env_gives():
+    """A safety stop ends an episode part-way through a policy step; the next seed's episode must not notice."""
+    loop = ComplianceLoopConfig(admittance=SIM_ADMITTANCE, safety=SafetyConfig(other_force_limit_n=5.0))  # as above
+    stopped, fresh = (UmiftEnv("WhiteboardWipe-v0", cameras=False, loop_config=loop, keep_loop_safety=True) for _ in range(2))
+    stopped.reset(seed=0)
+    into_table = stopped.backend.tcp_pose()
+    into_table[2, 3] = stopped.task_impl.table_top_z - 0.05
+    for _ in range(60):
+        _, _, terminated, _, info = stopped.step(acp_action(into_table, into_table, 3000.0, 0.0, 0.0))
+        if terminated:
+            break
+    assert info["failure"] == "safety_stop"
+    trajectories = []
+    for env in (stopped, fresh):
+        observation, _ = env.reset(seed=1)
+        expert = WipeExpert(seed=1)
+        expert.reset(env, seed=1)
+        poses = [observation["agent_pos"]]
+        for _ in range(15):
+            observation, *_ = env.step(expert.act(observation))
+            poses.append(observation["agent_pos"])
+        trajectories.append(np.array(poses))
+        env.close()
+    np.testing.assert_array_equal(trajectories[0], trajectories[1])
+
+
 def test_diverged_physics_ends_the_episode_as_unstable(wipe_env):
     wipe_env.reset(seed=0)
     wipe_env.sim.data.qvel[wipe_env.task_impl.eraser_dof] = 1e6
