@@ -4,7 +4,9 @@ Each episode's simulated sensor streams (wrist RGB-D, TCP pose, gripper width, t
 wrenches) become a :class:`RawSession` and go through the converter's writer
 (:func:`lerobot_umift.data.converter.write_episodes`): the same frame assembly, features and
 dataset card as ``lerobot-record --robot.type=umi_ft_handheld``. Only successful demonstrations
-are kept (as with human demonstrations); a failed seed is replaced by the next one.
+are kept (as with human demonstrations); a failed seed is replaced by the next one. An episode
+depends on its seed alone (the env's scene, the expert's draws and the execution noise are all
+seeded with it), so recording that seed by itself gives the same episode again.
 
 A demonstration does not stop at the instant the task reports success: the expert goes on for
 ``tail_steps`` more steps (1 s by default), as a person finishes the stroke or keeps pushing for a
@@ -69,7 +71,7 @@ def record_episode(
         raise ValueError(f"tail_steps must be >= 0, got {tail_steps}")
     inner = env.unwrapped
     observation, info = env.reset(seed=seed)
-    expert.reset(env)
+    expert.reset(env, seed=seed)
     rgb_times, rgbs, depths, poses, widths = [], [], [], [], []
     wrench_times: list[np.ndarray] = []
     wrenches: list[np.ndarray] = []

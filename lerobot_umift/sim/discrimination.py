@@ -85,7 +85,7 @@ def skewer_rates(seeds, scenario: str = "normal") -> tuple[Rates, Rates]:
 def record_expert(env, expert, seed: int) -> tuple[dict, list[np.ndarray], list[np.ndarray]]:
     """Roll ``expert`` on ``seed``; returns its final info, its actions and the measured TCP pose after each step."""
     env.reset(seed=seed)
-    expert.reset(env)
+    expert.reset(env, seed=seed)
     actions, poses = [], []
     info: dict = {}
     for _ in range(env.task_impl.max_episode_steps):

@@ -32,6 +32,7 @@ from lerobot_umift.control.stiffness import K_MAX_N_PER_M, STIFF_TRANSLATION_N_P
 from lerobot_umift.geometry import make_transform
 from lerobot_umift.geometry.se3 import rot_z
 from lerobot_umift.sim.env import acp_action
+from lerobot_umift.sim.experts.base import ScriptedExpert
 from lerobot_umift.sim.experts.motion import move_towards
 from lerobot_umift.sim.tasks.bulb import CLEAR_DEPTH_M, LOCK_DEG, PIN_HEIGHT_M, PIN_RADIUS_M, SEATED_DEPTH_M
 
@@ -84,17 +85,15 @@ class BulbExpertConfig:
             raise ValueError(f"BulbExpertConfig.height_error_m must be >= 0, got {self.height_error_m}")
 
 
-class BulbExpert:
-    """Call :meth:`reset` after ``env.reset``, then :meth:`act` once per step."""
+class BulbExpert(ScriptedExpert):
+    """Call :meth:`reset` after ``env.reset``, then :meth:`act` once per step (seeding: :class:`ScriptedExpert`)."""
 
-    config_class = BulbExpertConfig  # what ``umift sim-record --expert-setting`` sets
+    config_class = BulbExpertConfig
+    config: BulbExpertConfig
 
-    def __init__(self, config: BulbExpertConfig | None = None, seed: int | None = None) -> None:
-        self.config = config or self.config_class()
-        self.rng = np.random.default_rng(seed)
-
-    def reset(self, env) -> None:
-        """Draw the forces and the height-estimate error; start from the robot's pose."""
+    def reset(self, env, seed: int | None = None) -> None:
+        """Draw the forces and the height-estimate error; start from the robot's pose; with ``seed``, the draws are that seed's alone."""
+        self.reseed(seed)
         c = self.config
         self.env = env.unwrapped
         state = self.env.privileged_state()

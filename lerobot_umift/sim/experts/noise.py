@@ -60,8 +60,9 @@ class NoisyExpert:
 
     Same interface as the experts (:meth:`reset` after ``env.reset``, then :meth:`act` each step).
     The offset starts at zero each episode (the robot starts where it is) and is drawn from the
-    wrapper's own generator (seeded apart from the expert's, which uses the same seed), so a seed
-    gives the same demonstrations.
+    wrapper's own generator, seeded apart from the expert's (which uses the same seed). As with the
+    experts, ``reset(env, seed=s)`` draws the episode's offsets from ``s`` alone, so an episode is
+    the same whatever was recorded before it.
     """
 
     def __init__(self, expert, config: ExecutionNoiseConfig, seed: int | None = None) -> None:
@@ -71,9 +72,11 @@ class NoisyExpert:
         self.offset_m = np.zeros(3)
         self.dt_s = 0.1
 
-    def reset(self, env) -> None:
-        """Reset the expert and the offset."""
-        self.expert.reset(env)
+    def reset(self, env, seed: int | None = None) -> None:
+        """Reset the expert and the offset; with ``seed``, this episode's draws are that seed's alone."""
+        self.expert.reset(env, seed=seed)
+        if seed is not None:
+            self.rng = np.random.default_rng([seed, 1])
         self.offset_m = np.zeros(3)
         self.dt_s = 1.0 / float(env.unwrapped.fps)
 

@@ -21,6 +21,7 @@ import numpy as np
 from lerobot_umift.control.stiffness import K_MAX_N_PER_M
 from lerobot_umift.geometry import make_transform
 from lerobot_umift.sim.env import acp_action
+from lerobot_umift.sim.experts.base import ScriptedExpert
 from lerobot_umift.sim.experts.motion import move_towards
 
 REFERENCE_LEAD_M = 0.003  # how far the pushing reference may run ahead of the measured TCP
@@ -60,17 +61,15 @@ class SkewerExpertConfig:
             raise ValueError(f"SkewerExpertConfig.grasp_force_override_n must be >= 0 or None, got {self.grasp_force_override_n}")
 
 
-class SkewerExpert:
-    """Call :meth:`reset` after ``env.reset``, then :meth:`act` once per step."""
+class SkewerExpert(ScriptedExpert):
+    """Call :meth:`reset` after ``env.reset``, then :meth:`act` once per step (seeding: :class:`ScriptedExpert`)."""
 
-    config_class = SkewerExpertConfig  # what ``umift sim-record --expert-setting`` sets
+    config_class = SkewerExpertConfig
+    config: SkewerExpertConfig
 
-    def __init__(self, config: SkewerExpertConfig | None = None, seed: int | None = None) -> None:
-        self.config = config or self.config_class()
-        self.rng = np.random.default_rng(seed)
-
-    def reset(self, env) -> None:
-        """Draw this episode's forces and aim error; start from the robot's pose."""
+    def reset(self, env, seed: int | None = None) -> None:
+        """Draw this episode's forces and aim error; start from the robot's pose; with ``seed``, the draws are that seed's alone."""
+        self.reseed(seed)
         c = self.config
         self.env = env.unwrapped
         state = self.env.privileged_state()

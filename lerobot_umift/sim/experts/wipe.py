@@ -20,6 +20,7 @@ from lerobot_umift.control.stiffness import K_MAX_N_PER_M
 from lerobot_umift.geometry import log_so3, make_transform
 from lerobot_umift.geometry.se3 import exp_so3, rot_z
 from lerobot_umift.sim.env import acp_action
+from lerobot_umift.sim.experts.base import ScriptedExpert
 
 PRESS_RAMP_STEPS = 6
 _DOWN = np.diag([1.0, -1.0, -1.0])  # TCP approach along -z, grasp axis along -y world
@@ -43,17 +44,15 @@ class WipeExpertConfig:
     hover_m: float = 0.08
 
 
-class WipeExpert:
-    """Call :meth:`reset` after ``env.reset``, then :meth:`act` once per step."""
+class WipeExpert(ScriptedExpert):
+    """Call :meth:`reset` after ``env.reset``, then :meth:`act` once per step (seeding: :class:`ScriptedExpert`)."""
 
-    config_class = WipeExpertConfig  # what ``umift sim-record --expert-setting`` sets
+    config_class = WipeExpertConfig
+    config: WipeExpertConfig
 
-    def __init__(self, config: WipeExpertConfig | None = None, seed: int | None = None) -> None:
-        self.config = config or self.config_class()
-        self.rng = np.random.default_rng(seed)
-
-    def reset(self, env) -> None:
-        """Draw this episode's forces/speeds and start from the robot's pose."""
+    def reset(self, env, seed: int | None = None) -> None:
+        """Draw this episode's forces/speeds and start from the robot's pose; with ``seed``, the draws are that seed's alone."""
+        self.reseed(seed)
         c = self.config
         self.env = env.unwrapped
         state = self.env.privileged_state()
@@ -180,11 +179,11 @@ class WipeExpert:
         return acp_action(self.reference, virtual, self.press_k, self.width_m, self.grasp_target_n)
 
 
-def run_episode(env, expert: WipeExpert, seed: int, frames: list | None = None, max_steps: int | None = None) -> dict:
+def run_episode(env, expert: ScriptedExpert, seed: int, frames: list | None = None, max_steps: int | None = None) -> dict:
     """Roll one expert episode (up to the env's limit or ``max_steps``); returns the final info plus ``steps`` and
     ``terminated`` (the env ended it, rather than the step limit)."""
     observation, info = env.reset(seed=seed)
-    expert.reset(env)
+    expert.reset(env, seed=seed)
     if frames is not None:
         frames.append(env.render())
     spec = getattr(env, "spec", None)
