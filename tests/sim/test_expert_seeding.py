@@ -68,17 +68,15 @@ def _episode_columns(repo_id: str, root, episode: int) -> dict[str, np.ndarray]:
     return {key: np.asarray(table[key])[rows] for key in ("observation.state", "action")}
 
 
-def test_sim_record_gives_an_episode_again_from_its_seed_alone(tmp_path, hf_home, capsys):
-    import re
+def test_sim_record_gives_an_episode_again_from_its_seed_alone(tmp_path, hf_home):
+    from lerobot_umift.data.sim_record import sim_record
 
-    from lerobot_umift.cli import main as umift
+    def record(seed: int, episodes: int, name: str):
+        return sim_record("WhiteboardWipe-v0", None, episodes, f"local/{name}", str(tmp_path / name), image_size=32,
+                          seed=seed, progress=False, execution_noise=ExecutionNoiseConfig(sigma_m=0.003))[1]
 
-    common = ["sim-record", "--image-size", "32", "--execution-noise-mm", "3"]
-    assert umift([*common, "--seed", "4", "--episodes", "2", "--repo-id", "local/two", "--root", str(tmp_path / "two")]) == 0
-    failed = re.search(r"failed and replaced: (\d+) ?(\[[\d, ]*\])?", capsys.readouterr().out)
-    failed_seeds = [int(s) for s in re.findall(r"\d+", failed.group(2) or "")]
-    second_seed = [seed for seed in range(4, 20) if seed not in failed_seeds][1]
-    assert umift([*common, "--seed", str(second_seed), "--episodes", "1", "--repo-id", "local/one", "--root", str(tmp_path / "one")]) == 0
+    second_seed = record(4, 2, "two").kept_seeds[1]
+    assert record(second_seed, 1, "one").kept_seeds == [second_seed]
     second, alone = _episode_columns("local/two", tmp_path / "two", 1), _episode_columns("local/one", tmp_path / "one", 0)
     for key in second:
         np.testing.assert_array_equal(second[key], alone[key], err_msg=key)

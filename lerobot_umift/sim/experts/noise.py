@@ -55,6 +55,11 @@ def ou_step(offset: np.ndarray, dt_s: float, config: ExecutionNoiseConfig, rng: 
     return decay * offset + config.sigma_m * math.sqrt(1.0 - decay * decay) * rng.standard_normal(offset.shape)
 
 
+def _offset_generator(seed: int | None) -> np.random.Generator:
+    """The offsets' generator for ``seed``: apart from the expert's, which the same seed seeds."""
+    return np.random.default_rng(None if seed is None else [seed, 1])
+
+
 class NoisyExpert:
     """An expert whose commanded reference and virtual-target positions carry one shared offset process.
 
@@ -68,7 +73,7 @@ class NoisyExpert:
     def __init__(self, expert, config: ExecutionNoiseConfig, seed: int | None = None) -> None:
         self.expert = expert
         self.config = config
-        self.rng = np.random.default_rng(None if seed is None else [seed, 1])
+        self.rng = _offset_generator(seed)
         self.offset_m = np.zeros(3)
         self.dt_s = 0.1
 
@@ -76,7 +81,7 @@ class NoisyExpert:
         """Reset the expert and the offset; with ``seed``, this episode's draws are that seed's alone."""
         self.expert.reset(env, seed=seed)
         if seed is not None:
-            self.rng = np.random.default_rng([seed, 1])
+            self.rng = _offset_generator(seed)
         self.offset_m = np.zeros(3)
         self.dt_s = 1.0 / float(env.unwrapped.fps)
 
