@@ -44,6 +44,8 @@ class RealBackendConfig:
         gripper: the WSG50.
         gripper_rate_hz: the gripper thread's rate (SPEC 4: the grasp loop's 30 Hz).
         gripper_force_limit_n: force limit set on the WSG50 at connect (WSG50: up to 80 N).
+        gripper_stale_after_s: a gripper reading older than this stops the loop (the gripper thread
+            has stalled, so the grasp-force loop would act on an old width and force).
         home_gripper: reference the fingers at connect (needed once after power-up).
         timing: ``"monotonic"`` (our rate limiter) or ``"rtde"`` (ur_rtde initPeriod/waitPeriod).
     """
@@ -52,6 +54,7 @@ class RealBackendConfig:
     gripper: WSG50Config = field(default_factory=WSG50Config)
     gripper_rate_hz: float = 30.0
     gripper_force_limit_n: float = 80.0
+    gripper_stale_after_s: float = 0.5
     home_gripper: bool = False
     timing: str = "monotonic"
 
@@ -61,6 +64,11 @@ class RealBackendConfig:
         if not 0 < self.gripper_force_limit_n <= self.gripper.force_limit_n:
             raise ValueError(
                 f"RealBackendConfig.gripper_force_limit_n must be in (0, {self.gripper.force_limit_n}] N, got {self.gripper_force_limit_n}"
+            )
+        if not math.isfinite(self.gripper_stale_after_s) or self.gripper_stale_after_s <= 1.0 / self.gripper_rate_hz:
+            raise ValueError(
+                f"RealBackendConfig.gripper_stale_after_s must be longer than one gripper period ({1.0 / self.gripper_rate_hz:.3f} s), "
+                f"got {self.gripper_stale_after_s}"
             )
         if self.timing not in TIMINGS:
             raise ValueError(f"RealBackendConfig.timing must be one of {TIMINGS}, got {self.timing!r}")
@@ -84,7 +92,7 @@ class RealUmiFtBackend:
         self.control_period_s = config.arm.period_s
         self.wrench_source = wrench_source
         self.arm = UR5eArm(config.arm, rtde_control_factory, rtde_receive_factory)
-        self.gripper = WSG50Gripper(WSG50Client(config.gripper), rate_hz=config.gripper_rate_hz)
+        self.gripper = WSG50Gripper(WSG50Client(config.gripper), rate_hz=config.gripper_rate_hz, stale_after_s=config.gripper_stale_after_s)
         self.timing = RateLimiter(self.control_period_s, clock=clock)
         self._clock = clock
         self._rtde_period_start: Any = None

@@ -25,6 +25,8 @@ class WSG50Gripper:
     def __init__(self, client: WSG50Client, rate_hz: float = 30.0, stale_after_s: float = 0.5) -> None:
         if not math.isfinite(rate_hz) or rate_hz <= 0:
             raise ValueError(f"WSG50Gripper rate_hz must be positive, got {rate_hz}")
+        if not math.isfinite(stale_after_s) or stale_after_s <= 0:
+            raise ValueError(f"WSG50Gripper stale_after_s must be positive, got {stale_after_s}")
         self.client = client
         self.rate_hz = rate_hz
         self.stale_after_s = stale_after_s

@@ -72,14 +72,17 @@ def test_compliance_loop_runs_on_emulated_coinft_fake_wsg_and_fake_rtde(coinft_r
             arm=UR5eConfig(host="10.0.0.2", tcp_offset=(0.0, 0.0, 0.21, 0.0, 0.0, 0.0)),
             gripper=WSG50Config(host=gripper.host, port=gripper.port),
             home_gripper=True,
+            # The gripper thread's 0.5 s stall stop has its own test (test_real_backend); here it shares the GIL
+            # with the emulated sensor's threads and the fake peers, and on 2 busy cores it once missed 0.5 s.
+            gripper_stale_after_s=2.0,
         )
         backend = RealUmiFtBackend(
             config, CoinFTWrenchSource(coinft_reader), rtde_control_factory=robot.control_factory, rtde_receive_factory=robot.receive_factory
         )
         backend.connect()
         try:
-            # The 20 ms staleness stop has its own tests (tests/control); here the emulated sensor's threads
-            # share 2 cores with whatever else runs, and a scheduling gap is not what this test is about.
+            # Likewise the 20 ms wrench staleness stop (its tests are in tests/control): a scheduling gap is not
+            # what this test is about.
             loop = ComplianceLoop(backend, ComplianceLoopConfig(stale_wrench_timeout_s=0.5))
             loop.start()
             reports = [loop.tick() for _ in range(200)]

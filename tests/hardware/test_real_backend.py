@@ -150,6 +150,44 @@ def test_gripper_loss_is_raised_not_swallowed(rig):
             time.sleep(0.01)
 
 
+def test_a_stalled_gripper_thread_stops_the_loop_with_the_reading_age():
+    robot = FakeUR()
+    with FakeWSG50Server() as gripper_server:
+        config = RealBackendConfig(
+            arm=UR5eConfig(host="10.0.0.2", tcp_offset=TCP),
+            # The client waits 2 s for a reply, so a silent gripper stalls the thread well past the 0.1 s limit.
+            gripper=WSG50Config(host=gripper_server.host, port=gripper_server.port, timeout_s=2.0),
+            gripper_stale_after_s=0.1,
+        )
+        backend = RealUmiFtBackend(config, SteadyWrenches(), rtde_control_factory=robot.control_factory, rtde_receive_factory=robot.receive_factory)
+        backend.connect()
+        try:
+            backend.read_state()
+            gripper_server.inject("silent")
+            deadline = time.monotonic() + 1.5
+            with pytest.raises(WSG50Error, match=r"reading is \d+\.\d+ s old \(limit 0\.1 s\): the gripper thread is stalled"):
+                while time.monotonic() < deadline:
+                    backend.read_state()
+                    time.sleep(0.01)
+        finally:
+            backend.disconnect()
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"gripper_rate_hz": 0.0}, "gripper_rate_hz must be positive"),
+        ({"gripper_stale_after_s": 0.02}, r"gripper_stale_after_s must be longer than one gripper period \(0\.033 s\)"),
+        ({"gripper_stale_after_s": float("nan")}, "gripper_stale_after_s must be longer"),
+        ({"gripper_force_limit_n": 120.0}, r"gripper_force_limit_n must be in \(0, 80\.0\] N"),
+        ({"timing": "wallclock"}, "timing must be one of"),
+    ],
+)
+def test_bad_backend_config_names_the_field_and_its_range(overrides, message):
+    with pytest.raises(ValueError, match=message):
+        RealBackendConfig(**overrides)
+
+
 def test_arm_failure_at_connect_releases_the_gripper(rig):
     backend, robot, gripper_server, _ = rig
     robot.refuse_connection = True
