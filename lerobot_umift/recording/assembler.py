@@ -9,7 +9,7 @@ raises :class:`StreamDropout`: the recorder ends the episode instead of writing 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -39,6 +39,13 @@ class StreamDropout(RuntimeError):
     """A sensor stream stopped delivering: the episode cannot continue."""
 
 
+STREAM_NAMES = ("rgb", "depth", "pose", "width", "wrench")
+"""The streams a frame is assembled from."""
+
+DEFAULT_WRENCH_STALE_AFTER_S = 0.1
+"""A frame whose newest finger wrench is older than this is a dropout (36 samples at 360 Hz)."""
+
+
 def public_camera_T_tcp() -> np.ndarray:
     """Phone camera to TCP of the public iPhone 15 Pro mount (SPEC 3): Rx(15 deg) then diag(1, -1, -1),
     translation (0, -0.065, -0.212) m. Unverified against the mount drawing: configuration, not truth."""
@@ -60,7 +67,11 @@ class AssemblerConfig:
     fps: float = 10.0
     wrench_rate_hz: float = 360.0
     camera_T_tcp: tuple[tuple[float, ...], ...] = tuple(map(tuple, public_camera_T_tcp()))
-    stale_after_s: tuple[tuple[str, float], ...] = (("rgb", 0.5), ("depth", 0.5), ("pose", 0.5), ("width", 0.5), ("wrench", 0.1))
+    stale_after_s: tuple[tuple[str, float], ...] = (("rgb", 0.5), ("depth", 0.5), ("pose", 0.5), ("width", 0.5), ("wrench", DEFAULT_WRENCH_STALE_AFTER_S))
+
+    def with_stale_after(self, name: str, seconds: float) -> AssemblerConfig:
+        """This config with one stream's dropout limit replaced."""
+        return replace(self, stale_after_s=tuple((n, seconds if n == name else s) for n, s in self.stale_after_s))
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.fps) and self.fps > 0):
@@ -69,6 +80,12 @@ class AssemblerConfig:
             raise ValueError(f"AssemblerConfig.wrench_rate_hz must be positive, got {self.wrench_rate_hz}")
         if np.asarray(self.camera_T_tcp).shape != (4, 4):
             raise ValueError("AssemblerConfig.camera_T_tcp must be a 4x4 transform")
+        limits = dict(self.stale_after_s)
+        if set(limits) != set(STREAM_NAMES):
+            raise ValueError(f"AssemblerConfig.stale_after_s must give one limit per stream {STREAM_NAMES}, got {sorted(limits)}")
+        bad = {name: limit for name, limit in limits.items() if not (math.isfinite(limit) and limit > 0)}
+        if bad:
+            raise ValueError(f"AssemblerConfig.stale_after_s must be positive seconds, got {bad}")
 
     @property
     def block_rows(self) -> int:
@@ -94,7 +111,7 @@ class FrameAssembler:
 
     def __init__(self, config: AssemblerConfig | None = None) -> None:
         self.config = config or AssemblerConfig()
-        self.streams = {name: TimedStream(name) for name in ("rgb", "depth", "pose", "width", "wrench")}
+        self.streams = {name: TimedStream(name) for name in STREAM_NAMES}
         self._camera_T_tcp = np.asarray(self.config.camera_T_tcp, dtype=float)
         self._previous_frame_time_s: float | None = None
         self._last_block_sample_s: float | None = None

@@ -9,11 +9,19 @@ the teleoperator's ``get_action`` reads the pose and width of that same frame.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass
 
-from lerobot_umift.recording.assembler import AssemblerConfig, FrameAssembler, HandheldFrame, StreamDropout, resize_rgbd
+from lerobot_umift.recording.assembler import (
+    DEFAULT_WRENCH_STALE_AFTER_S,
+    AssemblerConfig,
+    FrameAssembler,
+    HandheldFrame,
+    StreamDropout,
+    resize_rgbd,
+)
 from lerobot_umift.sensors.coinft.reader import DEFAULT_FRAME_TIMEOUT_S
 
 logger = logging.getLogger(__name__)
@@ -39,6 +47,9 @@ class HandheldSourceSettings:
         coinft_frame_timeout_s: a CoinFT that sends no frame this long stops the recording as silent
             (``live``; the reader's 0.4 s default suits the real sensor's 360 Hz). Raise it on a machine
             too loaded to read the port in time.
+        wrench_stale_after_s: a frame whose newest finger-wrench sample is older than this stops the
+            recording as a dropout (0.1 s: 36 samples at 360 Hz). Raise it with ``coinft_frame_timeout_s``
+            on a loaded machine, where the reader may fall behind for longer without losing a sample.
     """
 
     source: str = "replay"
@@ -56,6 +67,7 @@ class HandheldSourceSettings:
     phone_clock_offset_s: float = 0.0
     width_calibration: str | None = None
     coinft_frame_timeout_s: float = DEFAULT_FRAME_TIMEOUT_S
+    wrench_stale_after_s: float = DEFAULT_WRENCH_STALE_AFTER_S
 
     def __post_init__(self) -> None:
         if self.source not in SOURCES:
@@ -73,6 +85,11 @@ class HandheldSourceSettings:
                 f"coinft_frame_timeout_s must be positive (seconds of CoinFT silence before the recording stops), "
                 f"got {self.coinft_frame_timeout_s}"
             )
+        if not (math.isfinite(self.wrench_stale_after_s) and self.wrench_stale_after_s > 0):
+            raise ValueError(
+                f"wrench_stale_after_s must be positive (seconds without a new finger wrench at a frame before the "
+                f"recording stops), got {self.wrench_stale_after_s}"
+            )
 
 
 class HandheldDevice:
@@ -80,7 +97,7 @@ class HandheldDevice:
 
     def __init__(self, settings: HandheldSourceSettings) -> None:
         self.settings = settings
-        self.assembler = FrameAssembler(AssemblerConfig(fps=float(settings.fps)))
+        self.assembler = FrameAssembler(AssemblerConfig(fps=float(settings.fps)).with_stale_after("wrench", settings.wrench_stale_after_s))
         self._source = None
         self._lock = threading.Lock()
         self.last_frame: HandheldFrame | None = None

@@ -11,6 +11,7 @@ from dataclasses import dataclass, fields
 from lerobot.robots.config import RobotConfig
 from lerobot.teleoperators.config import TeleoperatorConfig
 
+from lerobot_umift.recording.assembler import DEFAULT_WRENCH_STALE_AFTER_S
 from lerobot_umift.recording.device import HandheldSourceSettings
 from lerobot_umift.sensors.coinft.reader import DEFAULT_FRAME_TIMEOUT_S
 
@@ -34,6 +35,7 @@ class HandheldDeviceFields:
     phone_clock_offset_s: float = 0.0
     width_calibration: str | None = None
     coinft_frame_timeout_s: float = DEFAULT_FRAME_TIMEOUT_S
+    wrench_stale_after_s: float = DEFAULT_WRENCH_STALE_AFTER_S
 
     def device_settings(self) -> HandheldSourceSettings:
         """The (validated) settings of the shared device connection."""

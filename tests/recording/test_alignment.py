@@ -69,8 +69,9 @@ def test_clock_offset_is_recovered_from_a_shared_event():
         estimate_clock_offset_s(t[:100], bump[:100], phone_times[:5], phone_signal[:5])
 
 
-def filled_assembler(until_s: float = 1.0, wrench_until_s: float | None = None) -> FrameAssembler:
-    assembler = FrameAssembler(AssemblerConfig(fps=10.0, camera_T_tcp=tuple(map(tuple, np.eye(4)))))
+def filled_assembler(until_s: float = 1.0, wrench_until_s: float | None = None, wrench_stale_after_s: float = 0.1) -> FrameAssembler:
+    config = AssemblerConfig(fps=10.0, camera_T_tcp=tuple(map(tuple, np.eye(4)))).with_stale_after("wrench", wrench_stale_after_s)
+    assembler = FrameAssembler(config)
     for t in np.arange(0, until_s, 1 / 30):
         assembler.streams["rgb"].append(t, np.full((4, 4, 3), int(t * 100), np.uint8))
         assembler.streams["depth"].append(t, np.full((4, 4), t, np.float32))
@@ -109,3 +110,24 @@ def test_a_silent_stream_is_a_dropout():
         assembler.assemble(0.7)
     with pytest.raises(StreamDropout, match="no rgb sample"):
         filled_assembler().assemble(-1.0)
+
+
+def test_the_wrench_dropout_limit_is_the_configured_one():
+    assembler = filled_assembler(until_s=1.2, wrench_until_s=0.5, wrench_stale_after_s=0.4)
+    frame = assembler.assemble(0.85)  # 0.35 s without a wrench sample: within 0.4 s
+    assert frame.state[10] == len(np.arange(0, 0.5, 1 / 360)) - 1  # still the newest sample
+    with pytest.raises(StreamDropout, match=r"wrench stream has been silent for 0\.4\d s \(limit 0\.4 s\)"):
+        assembler.assemble(0.95)
+    assert dict(assembler.config.stale_after_s)["rgb"] == 0.5  # the other streams keep theirs
+
+
+@pytest.mark.parametrize(
+    ("stale_after_s", "message"),
+    [
+        ((("rgb", 0.5), ("depth", 0.5), ("pose", 0.5), ("width", 0.5)), r"one limit per stream"),
+        ((("rgb", 0.5), ("depth", 0.5), ("pose", 0.5), ("width", 0.5), ("wrench", 0.0)), r"positive seconds, got \{'wrench': 0\.0\}"),
+    ],
+)
+def test_bad_dropout_limits_name_the_stream(stale_after_s, message):
+    with pytest.raises(ValueError, match=message):
+        AssemblerConfig(stale_after_s=stale_after_s)

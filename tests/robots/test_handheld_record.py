@@ -151,3 +151,5 @@ def test_bad_source_settings_name_the_fix():
         UmiFtHandheldConfig(source="bluetooth", session="x")
     with pytest.raises(ValueError, match="coinft_frame_timeout_s must be positive"):
         UmiFtHandheldConfig(source="live", coinft_port="/dev/ttyACM0", coinft_frame_timeout_s=0)
+    with pytest.raises(ValueError, match="wrench_stale_after_s must be positive"):
+        UmiFtHandheldConfig(source="live", coinft_port="/dev/ttyACM0", wrench_stale_after_s=-1.0)

@@ -19,7 +19,8 @@ from lerobot_umift.sensors.aruco import CameraIntrinsics, WidthCalibration, rend
 from lerobot_umift.sensors.coinft.emulator import EmulatedCoinFT
 
 # The emulator is a thread of this process: on a machine busy with other work it can go quiet for
-# longer than the real sensor's 0.4 s silence limit, so these tests allow more.
+# longer than the real sensor's 0.4 s silence limit, and the reader fall behind a frame's 0.1 s wrench
+# dropout limit (once in CI, at 0.12 s), so these tests allow more of both.
 LOADED_MACHINE_SILENCE_S = 3.0
 SHARED_ONNX = Path(__file__).resolve().parents[4] / "shared" / "data" / "coinft" / "NFT4_MLP_5L_norm_L2.onnx"
 INTRINSICS = CameraIntrinsics.from_fov(320, 240)
@@ -87,6 +88,7 @@ def test_live_source_records_frames_from_the_coinft_and_the_phone(tmp_path):
         settings = HandheldSourceSettings(
             source="live", coinft_port=coinft.port, left_calibration=str(SHARED_ONNX), right_calibration=str(SHARED_ONNX),
             phone_port=port, width_calibration=str(calibration), coinft_frame_timeout_s=LOADED_MACHINE_SILENCE_S,
+            wrench_stale_after_s=LOADED_MACHINE_SILENCE_S,
         )
         phone = Phone(port)
         phone.start()
@@ -109,17 +111,18 @@ def test_live_source_records_frames_from_the_coinft_and_the_phone(tmp_path):
     for frame in frames:
         assert frame.rgb.shape == (240, 320, 3) and frame.depth_m.shape == (240, 320, 1)
         assert np.all(np.isfinite(frame.state))
-        # The width and pose are those of a phone message stamped at or before the frame, and recent
-        # (the newest one may still be in flight on the socket).
-        recent = sent[(sent[:, 0] <= frame.time_s) & (sent[:, 0] > frame.time_s - 0.15)]
-        assert len(recent)
-        assert np.min(np.abs(recent[:, 1] - frame.state[9])) < 2e-3
-        assert np.min(np.abs(recent[:, 2] - frame.state[0])) < 1e-6  # camera_T_tcp has no x offset
+        # The pose and width are those of one phone message, stamped at or before the frame and within the
+        # assembler's 0.5 s pose limit (how recent depends on the scheduling of the phone's thread).
+        (message,) = np.flatnonzero(np.abs(sent[:, 2] - frame.state[0]) < 1e-6)  # camera_T_tcp has no x offset
+        assert frame.time_s - 0.5 < sent[message, 0] <= frame.time_s
+        assert abs(sent[message, 1] - frame.state[9]) < 2e-3
         valid = ~np.isnan(frame.wrench_block[:, 0])
         counts.append(valid.sum())
         assert np.all(np.diff(frame.wrench_block[valid, 0]) > 0)
-    # 360 Hz at 10 fps: about 36 CoinFT samples in every frame's block, none lost between frames.
-    assert 30 <= np.mean(counts[1:]) <= 42
+    # 360 Hz: the blocks of frames 1.. hold the samples stamped after frame 0, about 36 a frame at 10 fps
+    # (the frames' spacing is the capture loop's, which a busy machine stretches).
+    span_s = frames[-1].time_s - frames[0].time_s
+    assert 0.85 * 360 <= np.sum(counts[1:]) / span_s <= 1.15 * 360
     assert np.allclose(frames[-1].state[10:22], frames[-1].wrench_block[valid][-1, 1:], atol=1e-6)
 
 
@@ -148,7 +151,7 @@ def test_lerobot_record_with_the_live_source(tmp_path, hf_home):
     device_flags = {
         "source": "live", "phone_port": port, "left_calibration": SHARED_ONNX, "right_calibration": SHARED_ONNX,
         "width_calibration": calibration, "image_height": 48, "image_width": 64,
-        "coinft_frame_timeout_s": LOADED_MACHINE_SILENCE_S,
+        "coinft_frame_timeout_s": LOADED_MACHINE_SILENCE_S, "wrench_stale_after_s": LOADED_MACHINE_SILENCE_S,
     }
     with EmulatedCoinFT() as coinft:
         device_flags["coinft_port"] = coinft.port
