@@ -71,6 +71,8 @@ class AssemblerConfig:
 
     def with_stale_after(self, name: str, seconds: float) -> AssemblerConfig:
         """This config with one stream's dropout limit replaced."""
+        if name not in STREAM_NAMES:
+            raise ValueError(f"unknown stream {name!r}: choose one of {STREAM_NAMES}")
         return replace(self, stale_after_s=tuple((n, seconds if n == name else s) for n, s in self.stale_after_s))
 
     def __post_init__(self) -> None:

@@ -131,3 +131,5 @@ def test_the_wrench_dropout_limit_is_the_configured_one():
 def test_bad_dropout_limits_name_the_stream(stale_after_s, message):
     with pytest.raises(ValueError, match=message):
         AssemblerConfig(stale_after_s=stale_after_s)
+    with pytest.raises(ValueError, match="unknown stream 'force'"):
+        AssemblerConfig().with_stale_after("force", 1.0)
