@@ -111,11 +111,13 @@ def test_live_source_records_frames_from_the_coinft_and_the_phone(tmp_path):
     for frame in frames:
         assert frame.rgb.shape == (240, 320, 3) and frame.depth_m.shape == (240, 320, 1)
         assert np.all(np.isfinite(frame.state))
-        # The pose and width are those of one phone message, stamped at or before the frame and within the
-        # assembler's 0.5 s pose limit (how recent depends on the scheduling of the phone's thread).
+        # The pose is that of one phone message, and the width (read from the tags of an rgb message, a
+        # stream of its own) that of one, both stamped at or before the frame and within the assembler's
+        # 0.5 s limits (how recent depends on the scheduling of the phone's thread).
         (message,) = np.flatnonzero(np.abs(sent[:, 2] - frame.state[0]) < 1e-6)  # camera_T_tcp has no x offset
         assert frame.time_s - 0.5 < sent[message, 0] <= frame.time_s
-        assert abs(sent[message, 1] - frame.state[9]) < 2e-3
+        recent = sent[(sent[:, 0] <= frame.time_s) & (sent[:, 0] > frame.time_s - 0.5)]
+        assert np.min(np.abs(recent[:, 1] - frame.state[9])) < 2e-3
         valid = ~np.isnan(frame.wrench_block[:, 0])
         counts.append(valid.sum())
         assert np.all(np.diff(frame.wrench_block[valid, 0]) > 0)
