@@ -19,7 +19,7 @@ from lerobot_umift.sensors.aruco import CameraIntrinsics, WidthCalibration, rend
 from lerobot_umift.sensors.coinft.emulator import EmulatedCoinFT
 
 # The emulator is a thread of this process: on a machine busy with other work it can go quiet for
-# longer than the real sensor's 0.4 s silence limit, and the reader fall behind a frame's 0.1 s wrench
+# longer than the real sensor's 0.4 s silence limit, and the reader can fall behind a frame's 0.1 s wrench
 # dropout limit (once in CI, at 0.12 s), so these tests allow more of both.
 LOADED_MACHINE_SILENCE_S = 3.0
 SHARED_ONNX = Path(__file__).resolve().parents[4] / "shared" / "data" / "coinft" / "NFT4_MLP_5L_norm_L2.onnx"
