@@ -52,18 +52,24 @@ class SteadyWrenches:
             return WrenchSamples(times, np.tile(self.left, (n, 1)), np.tile(self.right, (n, 1)))
 
 
+def rig_backend(robot: FakeUR, gripper_server: FakeWSG50Server, wrenches, gripper_timeout_s: float = 0.3, **overrides) -> RealUmiFtBackend:
+    """The rig's backend on the fakes; ``overrides`` replace fields of its RealBackendConfig."""
+    config = RealBackendConfig(
+        arm=UR5eConfig(host="10.0.0.2", tcp_offset=TCP),
+        gripper=WSG50Config(host=gripper_server.host, port=gripper_server.port, timeout_s=gripper_timeout_s),
+        gripper_force_limit_n=40.0,
+        home_gripper=True,
+        **overrides,
+    )
+    return RealUmiFtBackend(config, wrenches, rtde_control_factory=robot.control_factory, rtde_receive_factory=robot.receive_factory)
+
+
 @pytest.fixture()
 def rig():
     robot = FakeUR()
     wrenches = SteadyWrenches()
     with FakeWSG50Server() as gripper_server:
-        config = RealBackendConfig(
-            arm=UR5eConfig(host="10.0.0.2", tcp_offset=TCP),
-            gripper=WSG50Config(host=gripper_server.host, port=gripper_server.port, timeout_s=0.3),
-            gripper_force_limit_n=40.0,
-            home_gripper=True,
-        )
-        backend = RealUmiFtBackend(config, wrenches, rtde_control_factory=robot.control_factory, rtde_receive_factory=robot.receive_factory)
+        backend = rig_backend(robot, gripper_server, wrenches)
         yield backend, robot, gripper_server, wrenches
         backend.disconnect()
 
@@ -151,15 +157,9 @@ def test_gripper_loss_is_raised_not_swallowed(rig):
 
 
 def test_a_stalled_gripper_thread_stops_the_loop_with_the_reading_age():
-    robot = FakeUR()
     with FakeWSG50Server() as gripper_server:
-        config = RealBackendConfig(
-            arm=UR5eConfig(host="10.0.0.2", tcp_offset=TCP),
-            # The client waits 2 s for a reply, so a silent gripper stalls the thread well past the 0.1 s limit.
-            gripper=WSG50Config(host=gripper_server.host, port=gripper_server.port, timeout_s=2.0),
-            gripper_stale_after_s=0.1,
-        )
-        backend = RealUmiFtBackend(config, SteadyWrenches(), rtde_control_factory=robot.control_factory, rtde_receive_factory=robot.receive_factory)
+        # The client waits 2 s for a reply, so a silent gripper stalls the thread well past the 0.1 s limit.
+        backend = rig_backend(FakeUR(), gripper_server, SteadyWrenches(), gripper_timeout_s=2.0, gripper_stale_after_s=0.1)
         backend.connect()
         try:
             backend.read_state()
