@@ -18,6 +18,12 @@ episode, where the approach is decided), with the same denoising noise throughou
 - ``sensitivity_m``: for each input group, the mean change of the executed reference positions when
   that input is taken from another frame. The pose history is swapped as motion: the other frame's
   past poses, relative to its current pose, are re-anchored at this frame's current pose.
+- ``grasp_force_follow`` (acp and dp_force): which input tells the policy whether it holds the
+  object. Over the pairs of frames whose grasp-force labels differ by at least
+  ``GRASP_PHASE_GAP_N`` (one frame before the grasp, one after), the mean fraction of the way the
+  executed grasp force moves towards the other frame's label when one input group is taken from
+  the other frame (:func:`follow_fraction`): about 1 when that input alone decides the grasp force,
+  about 0 when the policy ignores it for the grasp.
 
 ``umift probe-policy CHECKPOINT --repo-id ... --root ...`` prints them.
 """
@@ -35,6 +41,7 @@ from lerobot_umift import features as F
 IMAGES = "images"
 POSE_HISTORY = "pose history"
 WRENCH = "wrench window"
+GRASP_PHASE_GAP_N = 5.0  # pairs whose grasp-force labels differ by this much straddle the grasp
 
 
 def _shown(value: float | None) -> str:
@@ -55,8 +62,11 @@ class ProbeReport:
     spring_force_error_n: float | None = None  # acp only: k * (virtual - reference), what the press asks for
     label_spring_force_n: float | None = None  # acp only: the labels' mean spring force, for scale
     grasp_force_error_n: float | None = None  # acp and dp_force
+    gripper_width_error_mm: float | None = None  # acp and dp_force
     sensitivity_m: dict[str, float] = field(default_factory=dict)
     axis_fit: tuple[tuple[float | None, float | None], ...] = ()  # (slope, correlation) for x, y, z; see axis_fit()
+    grasp_phase_pairs: int = 0  # acp and dp_force: probed pairs whose grasp-force labels differ by >= GRASP_PHASE_GAP_N
+    grasp_force_follow: dict[str, float] = field(default_factory=dict)  # input group -> follow_fraction() over those pairs
 
     def lines(self) -> list[str]:
         """Human-readable summary."""
@@ -85,9 +95,35 @@ class ProbeReport:
             )
         if self.grasp_force_error_n is not None:
             out.append(f"executed grasp force vs label: {self.grasp_force_error_n:.2f} N")
+        if self.gripper_width_error_mm is not None:
+            out.append(f"executed gripper width vs label: {self.gripper_width_error_mm:.2f} mm")
         for name, change in self.sensitivity_m.items():
             out.append(f"taking the {name} from another frame moves the executed positions by {1e3 * change:.1f} mm")
+        if self.grasp_force_error_n is not None:
+            if not self.grasp_force_follow:
+                out.append(f"no probed pair straddles the grasp (grasp-force labels {GRASP_PHASE_GAP_N:.0f} N apart): "
+                           "probe more --samples, or frames from the whole episode")
+            for name, fraction in self.grasp_force_follow.items():
+                out.append(
+                    f"taking the {name} from a frame across the grasp ({self.grasp_phase_pairs} pairs, labels >= "
+                    f"{GRASP_PHASE_GAP_N:.0f} N apart) carries the executed grasp force {fraction:.2f} of the way to its label"
+                )
         return out
+
+
+def follow_fraction(own: np.ndarray, swapped: np.ndarray, own_label: np.ndarray, other_label: np.ndarray,
+                    min_gap: float) -> tuple[int, float | None]:
+    """(pairs, mean fraction) over the pairs whose labels differ by at least ``min_gap``: how far a quantity moved,
+    ``swapped - own``, as a fraction of the labels' difference ``other_label - own_label`` (1: all the way to the
+    other frame's label; 0: unmoved; negative: away from it). The fraction is None when no pair qualifies."""
+    own, swapped, own_label, other_label = (np.asarray(a, dtype=float) for a in (own, swapped, own_label, other_label))
+    if min_gap <= 0:
+        raise ValueError(f"min_gap must be positive (it keeps the fraction's denominator away from 0), got {min_gap}")
+    gap = other_label - own_label
+    straddling = np.abs(gap) >= min_gap
+    if not straddling.any():
+        return 0, None
+    return int(straddling.sum()), float(np.mean((swapped - own)[straddling] / gap[straddling]))
 
 
 def axis_fit(labelled: np.ndarray, executed: np.ndarray) -> tuple[tuple[float | None, float | None], ...]:
@@ -208,12 +244,20 @@ def probe_policy(
         swaps[POSE_HISTORY] = {"observation.state": _reanchored_history(batch["observation.state"], permutation)}
         if config.uses_wrench:
             swaps[WRENCH] = {F.WRENCH_WINDOW_KEY: batch[F.WRENCH_WINDOW_KEY][permutation]}
-        sensitivity = {
-            name: distance(model.generate_actions({**batch, **swapped}, noise=noise), predicted)
-            for name, swapped in swaps.items()
-        }
+        swapped_actions = {name: model.generate_actions({**batch, **swapped}, noise=noise) for name, swapped in swaps.items()}
+        sensitivity = {name: distance(actions, predicted) for name, actions in swapped_actions.items()}
 
     acp = config.variant == "acp"
+    grasp_phase_pairs, grasp_force_follow = 0, {}
+    if config.variant != "dp":  # dp's grasp force is 0 by construction
+        own_label = label[..., 20].mean(dim=1).numpy()
+        own = predicted[..., 20].mean(dim=1).numpy()
+        for name, actions in swapped_actions.items():
+            grasp_phase_pairs, fraction = follow_fraction(
+                own, actions[..., 20].mean(dim=1).numpy(), own_label, own_label[permutation.numpy()], GRASP_PHASE_GAP_N
+            )
+            if fraction is not None:
+                grasp_force_follow[name] = fraction
     # The spread compares motions, not places: each label chunk relative to its own current position.
     current = batch["observation.state"][:, -1:, :3].float()
     motion = label[..., :3] - current
@@ -231,8 +275,11 @@ def probe_policy(
         label_spring_force_n=float(spring_force_n(label).norm(dim=-1).mean()) if acp else None,
         # only dp may train on the 10-D position action; the shape check above holds the rest to 21-D
         grasp_force_error_n=float((predicted[..., 20] - label[..., 20]).abs().mean()) if config.variant != "dp" else None,
+        gripper_width_error_mm=float(1e3 * (predicted[..., 19] - label[..., 19]).abs().mean()) if config.variant != "dp" else None,
         sensitivity_m=sensitivity,
         axis_fit=axis_fit(motion[:, -1].numpy(), executed_motion[:, -1].numpy()),
+        grasp_phase_pairs=grasp_phase_pairs,
+        grasp_force_follow=grasp_force_follow,
     )
 
 

@@ -59,8 +59,11 @@ def finger_wrenches_for(
     return out[0], out[1]
 
 
-def episode_streams(n_frames: int, fps: int, seed: int, peak_force_n: float = 12.0) -> dict[str, np.ndarray]:
-    """Per-frame poses/widths and the full-rate wrench stream of one pressing episode."""
+def episode_streams(
+    n_frames: int, fps: int, seed: int, peak_force_n: float = 12.0, grasp_force_n: float = 5.0
+) -> dict[str, np.ndarray]:
+    """Per-frame poses/widths and the full-rate wrench stream of one pressing episode, squeezing with
+    ``grasp_force_n`` throughout."""
     rng = np.random.default_rng(seed)
     rate = F.WRENCH_SAMPLE_RATE_HZ
     duration = n_frames / fps
@@ -80,7 +83,7 @@ def episode_streams(n_frames: int, fps: int, seed: int, peak_force_n: float = 12
     for i, magnitude in enumerate(press):
         # The surface pushes back on the tool: external force along tool -z.
         wrench_tcp = np.array([0.0, 0.0, -magnitude, 0.0, 0.0, 0.0]) + 0.05 * rng.standard_normal(6)
-        left[i], right[i] = finger_wrenches_for(wrench_tcp, 5.0, 0.04)
+        left[i], right[i] = finger_wrenches_for(wrench_tcp, grasp_force_n, 0.04)
     return {
         "frame_times_s": frame_times,
         "tcp_pose9": poses,
@@ -101,8 +104,11 @@ def write_dataset(
     use_videos: bool = True,
     with_wrench_block: bool = True,
     raw_layout: bool = False,
+    grasp_forces_n: tuple[float, ...] = (5.0,),
 ):
     """Write an unlabelled UMI-FT recording with ``LeRobotDataset.create`` + ``add_frame``; returns the dataset.
+
+    Episode ``i`` squeezes with ``grasp_forces_n[i % len(grasp_forces_n)]`` newtons.
 
     Blocks and windows are built with the recorder's own alignment functions, so the contract and raw
     layouts of the same episode hold the same samples.
@@ -113,9 +119,12 @@ def write_dataset(
     if not with_wrench_block and not raw_layout:
         features.pop(F.WRENCH_BLOCK_KEY)
     rows = F.wrench_block_rows(fps)
+    if not grasp_forces_n or any(not np.isfinite(f) or f < 0 for f in grasp_forces_n):
+        raise ValueError(f"grasp_forces_n must be one or more finite forces >= 0 (N), got {grasp_forces_n}")
     dataset = LeRobotDataset.create(repo_id, fps=fps, features=features, root=root, use_videos=use_videos)
     for episode in range(n_episodes):
-        streams = episode_streams(n_frames, fps, seed=episode)
+        grasp = grasp_forces_n[episode % len(grasp_forces_n)]
+        streams = episode_streams(n_frames, fps, seed=episode, grasp_force_n=grasp)
         samples = streams["sample_times_s"]
         wrenches = np.concatenate([streams["wrench_left"], streams["wrench_right"]], axis=1)
         for i, t in enumerate(streams["frame_times_s"]):

@@ -146,8 +146,29 @@ def test_probe_policy_reports_fit_and_what_moves_the_actions(datasets, acp_check
     assert any(line.startswith("distance from the current position: labels ") for line in report.lines())
     assert len(report.axis_fit) == 3 and any(slope is not None and np.isfinite(slope) for slope, _ in report.axis_fit)
     assert any(line.startswith("executed motion vs labelled, per axis") and " z " in line for line in report.lines())
+    assert report.gripper_width_error_mm is not None and np.isfinite(report.gripper_width_error_mm)
+    # Every synthetic episode squeezes with 5 N: no pair straddles a grasp, and the report says how to find one.
+    assert report.grasp_phase_pairs == 0 and report.grasp_force_follow == {}
+    assert any(line.startswith("no probed pair straddles the grasp") for line in report.lines())
     # The same probe twice gives the same figures (fixed frames and noise).
     assert probe_policy(acp_checkpoint, "local/labelled", datasets / "labelled", samples=6) == report
+
+
+def test_probe_policy_measures_which_input_carries_the_grasp_force_across_the_grasp(acp_checkpoint, tmp_path):
+    from lerobot_umift.evaluation.probe import GRASP_PHASE_GAP_N, IMAGES, POSE_HISTORY, WRENCH, probe_policy
+    from lerobot_umift.labels.dataset import label_dataset
+    from lerobot_umift.labels.synthetic import write_dataset
+
+    # Episodes alternate between a light and a firm squeeze: frames of different episodes straddle the grasp.
+    write_dataset(tmp_path / "raw", repo_id="local/squeezes", n_episodes=2, n_frames=24, image_size=32, grasp_forces_n=(1.0, 12.0))
+    label_dataset("local/squeezes", tmp_path / "raw", "local/squeezes_labelled", tmp_path / "labelled")
+    report = probe_policy(acp_checkpoint, "local/squeezes_labelled", tmp_path / "labelled", samples=12)
+    assert GRASP_PHASE_GAP_N < 11.0
+    assert 0 < report.grasp_phase_pairs < report.samples  # the cross-episode neighbours of the rolled order
+    assert set(report.grasp_force_follow) == {IMAGES, POSE_HISTORY, WRENCH}
+    assert all(np.isfinite(fraction) for fraction in report.grasp_force_follow.values())
+    follow_lines = [line for line in report.lines() if "of the way to its label" in line]
+    assert len(follow_lines) == 3 and all(f"({report.grasp_phase_pairs} pairs" in line for line in follow_lines)
 
 
 def test_probe_policy_reads_a_checkpoint_with_one_observation_step(datasets, tmp_path):
