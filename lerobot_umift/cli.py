@@ -24,6 +24,7 @@ SUBCOMMANDS: tuple[tuple[str, str, str], ...] = (
     ("plot-episode", "lerobot_umift.data.plot", "plot an episode's finger wrenches, grasp force, width and RGB thumbnails (PNG)"),
     ("probe-encoder", "lerobot_umift.evaluation.readout", "can a linear readout of a checkpoint's encoders tell where its demonstrations go next?"),
     ("probe-policy", "lerobot_umift.evaluation.probe", "fit and input sensitivity of an acp_umift checkpoint on its training frames"),
+    ("probe-release", "lerobot_umift.evaluation.release", "which input makes a policy let go of a held object in a rollout"),
     ("report", "lerobot_umift.evaluation.report", "paper-layout tables, bar chart and force plots from lerobot-eval outputs"),
     ("rollout", "lerobot_umift.evaluation.rollout", "roll a checkpoint in a sim task: how each episode ended, a force trace"),
     ("sim-discrimination", "lerobot_umift.sim.discrimination", "skewer/bulb expert vs position-only grasp and stiff control: rates side by side"),

@@ -149,7 +149,7 @@ def axis_fit(labelled: np.ndarray, executed: np.ndarray) -> tuple[tuple[float | 
     return tuple(out)
 
 
-def _reanchored_history(state, permutation):
+def reanchored_history(state, permutation):
     """``state`` (B, T, D) with each row's past poses replaced by row ``permutation[i]``'s motion."""
     from lerobot_policy_acp_umift.pose_ops import (
         absolute_pose9,
@@ -241,7 +241,7 @@ def probe_policy(
     with torch.no_grad():
         predicted = model.generate_actions(batch, noise=noise)
         swaps = {IMAGES: {key: batch[key][permutation] for key in (F.RGB_KEY, F.DEPTH_KEY) if key in batch}}
-        swaps[POSE_HISTORY] = {"observation.state": _reanchored_history(batch["observation.state"], permutation)}
+        swaps[POSE_HISTORY] = {"observation.state": reanchored_history(batch["observation.state"], permutation)}
         if config.uses_wrench:
             swaps[WRENCH] = {F.WRENCH_WINDOW_KEY: batch[F.WRENCH_WINDOW_KEY][permutation]}
         swapped_actions = {name: model.generate_actions({**batch, **swapped}, noise=noise) for name, swapped in swaps.items()}

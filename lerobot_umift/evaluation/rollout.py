@@ -29,6 +29,15 @@ from lerobot_umift.sim.outcome import (
 __all__ = ["ENDED_WITHOUT_SUCCESS", "SAFETY_STOP", "STEP_LIMIT", "SUCCESS", "ForceTrace", "episode_outcome"]
 
 
+@dataclass(frozen=True)
+class Plan:
+    """One re-plan of a rollout: the step it was made at, the observation stack it read, the action it executed then."""
+
+    step: int
+    observation: dict  # key -> (1, n_obs_steps, ...) tensor, preprocessed as the policy read it
+    action: np.ndarray  # the chunk's first action, postprocessed (21-D for acp_umift)
+
+
 @dataclass
 class ForceTrace:
     """One rollout's forces at the policy rate."""
@@ -42,6 +51,7 @@ class ForceTrace:
     detail: str = ""  # the safety event's description for a safety stop
     seed: int | None = None
     step_log: list[dict[str, float]] = field(default_factory=list)  # with log_steps: evaluation.step_log rows (not saved)
+    plans: list[Plan] = field(default_factory=list)  # with keep_plans: every re-plan of the episode (not saved)
 
     def save(self, path: str | Path) -> Path:
         """Write as .npz."""
@@ -102,13 +112,16 @@ def rollout_episodes(
     device: str = "cpu",
     max_steps: int | None = None,
     log_steps: bool = False,
+    keep_plans: bool = False,
 ) -> Iterator[ForceTrace]:
     """One episode of the policy per seed (policy and env loaded once), each with its forces and outcome.
 
     The torch generator is seeded with the episode's seed, so a rerun samples the same actions;
     ``lerobot-eval`` draws its own diffusion noise, so its successes on the same env seeds can differ.
     With ``log_steps``, each trace's ``step_log`` holds one :func:`~lerobot_umift.evaluation.step_log.step_row`
-    per step. ``image_size`` (the cameras' side) defaults to the one the policy was trained on.
+    per step. With ``keep_plans``, each trace's ``plans`` holds every re-plan (:class:`Plan`; acp_umift
+    policies only, which expose ``last_plan_observation``). ``image_size`` (the cameras' side) defaults to
+    the one the policy was trained on.
     """
     import torch
 
@@ -127,7 +140,7 @@ def rollout_episodes(
             torch.manual_seed(seed)
             observation, info = env.reset(seed=seed)
             policy.reset()
-            times, contact, grasp, rows = [], [], [], []
+            times, contact, grasp, rows, plans = [], [], [], [], []
             steps, ended = 0, False
             for steps in range(1, limit + 1):
                 inputs = policy_inputs(observation["agent_pos"], observation["pixels"]["rgb"], observation["depth"] / 1000.0,
@@ -137,6 +150,9 @@ def rollout_episodes(
                 with torch.inference_mode():
                     action = postprocessor(policy.select_action(preprocessor(batch)))
                 executed = action.squeeze(0).cpu().numpy()
+                planned = getattr(policy, "last_plan_observation", None)
+                if keep_plans and planned is not None and (not plans or planned is not plans[-1].observation):
+                    plans.append(Plan(steps, planned, executed.copy()))
                 observation, _, terminated, truncated, info = env.step(executed)
                 state = observation["agent_pos"]
                 contact_force, grasp_force = fused_forces(state, geometry)
@@ -150,7 +166,8 @@ def rollout_episodes(
                     break
             outcome = episode_outcome(info, ended)
             yield ForceTrace(np.asarray(times), np.asarray(contact), np.asarray(grasp), bool(info.get("is_success", False)),
-                             steps, outcome, str(info.get("safety_event") or "") if outcome == SAFETY_STOP else "", seed, rows)
+                             steps, outcome, str(info.get("safety_event") or "") if outcome == SAFETY_STOP else "", seed, rows,
+                             plans)
     finally:
         env.close()
 

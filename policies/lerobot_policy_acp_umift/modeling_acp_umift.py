@@ -567,6 +567,8 @@ class AcpUmiftPolicy(PreTrainedPolicy):
         keys = [OBS_STATE, UF.RGB_KEY, UF.DEPTH_KEY] + ([UF.WRENCH_WINDOW_KEY] if self.config.uses_wrench else [])
         self._queues = {key: deque(maxlen=self.config.n_obs_steps) for key in keys}
         self._queues[ACTION] = deque(maxlen=self.config.n_action_steps)
+        # The stacked observation of the latest re-plan, (B, n_obs_steps, ...) per key; None before the first.
+        self.last_plan_observation: dict[str, Tensor] | None = None
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """Diffusion (epsilon) loss on a training batch."""
@@ -599,5 +601,6 @@ class AcpUmiftPolicy(PreTrainedPolicy):
         self._queues = populate_queues(self._queues, current)
         if not self._queues[ACTION]:
             obs = {k: torch.stack(list(q), dim=1) for k, q in self._queues.items() if k != ACTION}
+            self.last_plan_observation = obs
             self._queues[ACTION].extend(self.acting_model.generate_actions(obs, noise=noise).transpose(0, 1))
         return self._queues[ACTION].popleft()

@@ -19,15 +19,15 @@ def _random_states(n: int, steps: int, seed: int) -> torch.Tensor:
     return state
 
 
-def test_reanchored_history_keeps_the_current_pose_and_carries_the_other_frames_motion():
-    from lerobot_umift.evaluation.probe import _reanchored_history
+def testreanchored_history_keeps_the_current_pose_and_carries_the_other_frames_motion():
+    from lerobot_umift.evaluation.probe import reanchored_history
 
     state = _random_states(4, 2, seed=0)
-    same = _reanchored_history(state, torch.arange(4))
+    same = reanchored_history(state, torch.arange(4))
     torch.testing.assert_close(same, state, atol=1e-9, rtol=0)
 
     permutation = torch.tensor([1, 2, 3, 0])
-    swapped = _reanchored_history(state, permutation)
+    swapped = reanchored_history(state, permutation)
     torch.testing.assert_close(swapped[:, -1, :9], state[:, -1, :9], atol=1e-9, rtol=0)  # current pose kept
     torch.testing.assert_close(swapped[..., 9:], state[..., 9:])  # width and wrenches untouched
     own_motion = relative_pose9(pose9_to_matrix(swapped[:, -1, :9]), swapped[..., :9])
