@@ -22,7 +22,7 @@ import numpy as np
 
 from lerobot_umift import features as F
 from lerobot_umift.evaluation.probe import IMAGES, POSE_HISTORY, WRENCH, reanchored_history
-from lerobot_umift.evaluation.rollout import Plan
+from lerobot_umift.evaluation.rollout import Plan, add_policy_in_sim_arguments, check_policy_and_scene
 
 HELD_ABOVE_N = 10.0  # a plan commanding more than this holds the object
 RELEASED_BELOW_N = 5.0  # a later plan commanding less than this lets it go
@@ -157,15 +157,7 @@ def probe_release(checkpoint: str | Path, task: str, scenario: str | None, seed:
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``umift probe-release``."""
-    if not (Path(args.checkpoint) / "config.json").is_file():
-        raise SystemExit(f"{args.checkpoint} is not a policy folder (no config.json): pass the pretrained_model folder "
-                         "lerobot-train wrote, e.g. outputs/train/checkpoints/last/pretrained_model")
-    from lerobot_umift.sim.tasks.base import UnknownNameError, task_class
-
-    try:
-        task_class(args.task)(args.scenario)
-    except UnknownNameError as error:
-        raise SystemExit(f"{error} (--task, --scenario)") from None
+    check_policy_and_scene(args.checkpoint, args.task, args.scenario)
     report = probe_release(args.checkpoint, args.task, args.scenario, args.seed, args.draws, args.image_size, args.device,
                            args.max_steps)
     print("\n".join(report.lines()))
@@ -175,13 +167,8 @@ def run(args: argparse.Namespace) -> int:
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``umift probe-release``."""
     parser = subparsers.add_parser("probe-release", help="which input makes a policy let go of a held object in a rollout")
-    parser.add_argument("checkpoint", help="a pretrained_model folder written by lerobot-train")
-    parser.add_argument("--task", default="WhiteboardWipe-v0", help="the sim task (as --env.task of lerobot-eval)")
+    add_policy_in_sim_arguments(parser)
     parser.add_argument("--scenario", default=None, help="a test scenario of the task (SPEC 7)")
     parser.add_argument("--seed", type=int, default=0, help="the env seed (lerobot-eval's --seed gives the same scene)")
     parser.add_argument("--draws", type=int, default=32, help="noise draws per counterfactual re-plan")
-    parser.add_argument("--image-size", type=int, default=None,
-                        help="camera height and width (default: the image size of the policy's training dataset)")
-    parser.add_argument("--device", default="cpu")
-    parser.add_argument("--max-steps", type=int, default=None, help="end the episode after this many policy steps")
     parser.set_defaults(func=run)

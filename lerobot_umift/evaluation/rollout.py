@@ -193,20 +193,37 @@ def outcome_summary(traces: Iterable[ForceTrace]) -> str:
     return f"{counts.get(SUCCESS, 0)}/{len(traces)} success" + (f"; {others}" if others else "")
 
 
+def check_policy_and_scene(checkpoint: str | Path, task: str, scenario: str | None) -> None:
+    """Refuse, with the fix, a folder that is not a policy and an unknown task or scenario, before the policy loads."""
+    if not (Path(checkpoint) / "config.json").is_file():
+        raise SystemExit(f"{checkpoint} is not a policy folder (no config.json): pass the pretrained_model folder "
+                         "lerobot-train wrote, e.g. outputs/train/checkpoints/last/pretrained_model")
+    from lerobot_umift.sim.tasks.base import UnknownNameError, task_class
+
+    try:
+        task_class(task)(scenario)
+    except UnknownNameError as error:
+        raise SystemExit(f"{error} (--task, --scenario)") from None
+
+
+def add_policy_in_sim_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments every command that rolls a checkpoint in a sim task takes: the checkpoint, the task, the
+    cameras' size, the device and a step limit (the scenario and seeds are each command's own)."""
+    parser.add_argument("checkpoint", help="a pretrained_model folder written by lerobot-train")
+    parser.add_argument("--task", default="WhiteboardWipe-v0", help="the sim task (as --env.task of lerobot-eval)")
+    parser.add_argument("--image-size", type=int, default=None,
+                        help="camera height and width (default: the image size of the policy's training dataset)")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--max-steps", type=int, default=None, help="end an episode after this many policy steps")
+
+
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``umift rollout``."""
     if args.episodes < 1:
         raise SystemExit(f"--episodes must be at least 1, got {args.episodes}")
-    if not (Path(args.checkpoint) / "config.json").is_file():
-        raise SystemExit(f"{args.checkpoint} is not a policy folder (no config.json): pass the pretrained_model folder "
-                         "lerobot-train wrote, e.g. outputs/train/checkpoints/last/pretrained_model")
+    check_policy_and_scene(args.checkpoint, args.task, args.scenario)
     from lerobot_umift.evaluation.step_log import write_step_log
-    from lerobot_umift.sim.tasks.base import UnknownNameError, task_class
 
-    try:
-        task_class(args.task)(args.scenario)  # the names are checked before the policy loads
-    except UnknownNameError as error:
-        raise SystemExit(f"{error} (--task, --scenario)") from None
     seeds = range(args.seed, args.seed + args.episodes)
     traces = []
     episodes = rollout_episodes(args.checkpoint, args.task, args.scenario, seeds, args.image_size, args.device, args.max_steps,
@@ -232,15 +249,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "rollout", help="roll a checkpoint in a sim task and print how each episode ended (success, safety stop, ...)"
     )
-    parser.add_argument("checkpoint", help="a pretrained_model folder written by lerobot-train")
-    parser.add_argument("--task", default="WhiteboardWipe-v0", help="the sim task (as --env.task of lerobot-eval)")
+    add_policy_in_sim_arguments(parser)
     parser.add_argument("--scenario", default="normal", help="a test scenario of the task (SPEC 7)")
     parser.add_argument("--episodes", type=int, default=10, help="episodes, on env seeds SEED, SEED+1, ...")
     parser.add_argument("--seed", type=int, default=1000, help="the first env seed (lerobot-eval's --seed gives the same scenes)")
-    parser.add_argument("--image-size", type=int, default=None,
-                        help="camera height and width (default: the image size of the policy's training dataset)")
-    parser.add_argument("--device", default="cpu")
-    parser.add_argument("--max-steps", type=int, default=None, help="end an episode after this many policy steps")
     parser.add_argument("--forces-out", default=None,
                         help="folder for the first episode's forces.npz (an eval folder of umift report gets its force plot)")
     parser.add_argument("--steps-out", default=None,
