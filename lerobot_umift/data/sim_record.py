@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import functools
 import logging
+import math
 import sys
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -184,8 +185,8 @@ def sim_record(
     next_seed = [seed]
     if execution_noise is not None and execution_noise.enabled:
         expert = NoisyExpert(expert, execution_noise, seed=seed)
-        advice = (f"its {1000 * execution_noise.sigma_m:g} mm of execution noise may push it past what it can recover from: "
-                  "lower --execution-noise-mm")
+        advice = (f"its {execution_noise.describe()} may push it past what it can recover from: "
+                  "lower --execution-noise-mm or --execution-noise-deg")
     else:
         advice = "the scenario may be out of its reach: try another --scenario or --seed"
     if expert_settings:
@@ -248,11 +249,7 @@ def sim_origin(
 ) -> str:
     """The dataset card's account of a ``umift sim-record`` run: what to pass to record it again."""
     scenes = scene if isinstance(scene, str) else ",".join(scene) if scene else "lab"
-    noise = (
-        f"{1000 * execution_noise.sigma_m:g} mm of execution noise (tau {execution_noise.tau_s:g} s)"
-        if execution_noise is not None and execution_noise.enabled
-        else "no execution noise"
-    )
+    noise = execution_noise.describe() if execution_noise is not None else "no execution noise"
     settings = ", ".join(f"`{name}={value}`" for name, value in expert_settings.items()) or "none (the defaults)"
     return (
         f"Simulated UMI-FT demonstrations of `{task}` (scenario `{scenario or 'normal'}`, scene `{scenes}`) by its\n"
@@ -290,7 +287,8 @@ def run(args: argparse.Namespace) -> int:
             args.scene.split(",") if args.scene and "," in args.scene else args.scene,
             max_attempts_per_episode=args.max_failed_seeds,
             tail_steps=args.tail_steps,
-            execution_noise=ExecutionNoiseConfig(sigma_m=args.execution_noise_mm / 1000.0, tau_s=args.execution_noise_tau_s),
+            execution_noise=ExecutionNoiseConfig(sigma_m=args.execution_noise_mm / 1000.0, tau_s=args.execution_noise_tau_s,
+                                                 sigma_yaw_rad=math.radians(args.execution_noise_deg)),
             expert_settings=parse_settings(args.expert_setting),
         )
     except ExpertSettingError as error:
@@ -345,7 +343,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=5,
         help="give up after the expert fails this many seeds in a row (each failed seed is replaced by the next; default 5)",
     )
-    parser.add_argument("--execution-noise-tau-s", type=float, default=0.5, help="correlation time of that offset (s)")
+    parser.add_argument(
+        "--execution-noise-deg",
+        type=float,
+        default=0.0,
+        help="std of a slow random yaw (about the vertical) added to the expert's commanded orientations, so the "
+        "demonstrations show grasps a few degrees off square; default 0, off",
+    )
+    parser.add_argument("--execution-noise-tau-s", type=float, default=0.5, help="correlation time of both offsets (s)")
     add_expert_setting_argument(parser)
     parser.add_argument("--push-to-hub", action="store_true", help="push the dataset to the Hugging Face Hub afterwards")
     parser.set_defaults(func=run)
