@@ -12,7 +12,8 @@
 # WILD_EPISODES (diverse-scene skewering demos; default EPISODES), STEPS (training steps per policy),
 # BATCH, EVAL_EPISODES (per scenario, >= 5), JOBS (evaluations run side by side), SEED, WORK, WILD (0 skips
 # the in-the-wild study), RESULTS (the markdown written, default docs/results.md), EXECUTION_NOISE_MM
-# (DART-style noise on the experts' commanded positions, `umift sim-record --execution-noise-mm`; default 0).
+# (DART-style noise on the experts' commanded positions, `umift sim-record --execution-noise-mm`; default 0),
+# EXECUTION_NOISE_DEG (the same on their yaw, `--execution-noise-deg`; default 0; docs/results.md run S: 5).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=.venv/bin
@@ -24,6 +25,7 @@ SEED=${SEED:-0}
 WILD=${WILD:-1}
 RESULTS=${RESULTS:-docs/results.md}
 EXECUTION_NOISE_MM=${EXECUTION_NOISE_MM:-0}
+EXECUTION_NOISE_DEG=${EXECUTION_NOISE_DEG:-0}
 if $BIN/python -c 'import torch, sys; sys.exit(0 if torch.cuda.is_available() else 1)'; then
   DEVICE=cuda; STEPS=${STEPS:-60000}; BATCH=${BATCH:-128}; WORKERS=8; POLICY_SIZE=()
 else
@@ -57,7 +59,7 @@ record_and_label() {  # TASK EPISODES NAME [SCENE]
   local raw=$WORK/data/$name/raw labelled=$WORK/data/$name/labelled
   [ -f "$raw/meta/info.json" ] || timed "record $name" $BIN/umift sim-record --task "$task" --episodes "$episodes" \
       --seed "$SEED" --repo-id "local/${name}_raw" --root "$raw" ${scene:+--scene "$scene"} \
-      --execution-noise-mm "$EXECUTION_NOISE_MM"
+      --execution-noise-mm "$EXECUTION_NOISE_MM" --execution-noise-deg "$EXECUTION_NOISE_DEG"
   [ -f "$labelled/meta/info.json" ] || timed "label $name" $BIN/umift label "local/${name}_raw" --root "$raw" \
       --output-repo-id "local/${name}" --output-root "$labelled"
 }
