@@ -204,7 +204,9 @@ def probe_event(checkpoint: str | Path, task: str, scenario: str | None, seed: i
         raise ValueError(f"draws must be at least 1, got {draws}")
     if event not in EVENTS:
         raise ValueError(f"unknown event {event!r}; one of {EVENTS}")
-    (trace,) = rollout_episodes(checkpoint, task, scenario, [seed], image_size, device, max_steps, keep_plans=True)
+    loaded = load_policy(checkpoint, device)
+    (trace,) = rollout_episodes(checkpoint, task, scenario, [seed], image_size, device, max_steps, keep_plans=True,
+                                loaded=loaded)
     if not trace.plans:
         raise ValueError(f"{checkpoint} exposes no re-plans (last_plan_observation): probe-release reads acp_umift policies")
     forces = tuple(float(plan.action[GRASP_FORCE_INDEX]) for plan in trace.plans)
@@ -214,7 +216,7 @@ def probe_event(checkpoint: str | Path, task: str, scenario: str | None, seed: i
     index = first_softening(stiffnesses, forces) if event == SOFTEN else first_release(forces)
     if index is None:
         return EventReport(seed, outcome, steps, forces, event, stiffnesses)
-    policy, _, postprocessor = load_policy(checkpoint, device)
+    policy, _, postprocessor = loaded
     before, at_event = trace.plans[index - 1], trace.plans[index]
     cases = counterfactual_cases(policy, postprocessor, before, at_event, draws, event=event)
     return EventReport(seed, outcome, steps, forces, event, stiffnesses, at_event.step, before.step, cases)

@@ -113,6 +113,7 @@ def rollout_episodes(
     max_steps: int | None = None,
     log_steps: bool = False,
     keep_plans: bool = False,
+    loaded: tuple | None = None,
 ) -> Iterator[ForceTrace]:
     """One episode of the policy per seed (policy and env loaded once), each with its forces and outcome.
 
@@ -121,7 +122,8 @@ def rollout_episodes(
     With ``log_steps``, each trace's ``step_log`` holds one :func:`~lerobot_umift.evaluation.step_log.step_row`
     per step. With ``keep_plans``, each trace's ``plans`` holds every re-plan (:class:`Plan`; acp_umift
     policies only, which expose ``last_plan_observation``). ``image_size`` (the cameras' side) defaults to
-    the one the policy was trained on.
+    the one the policy was trained on. ``loaded`` is :func:`load_policy`'s ``(policy, preprocessor,
+    postprocessor)`` of ``policy_path`` when the caller already holds it (it is then not loaded again).
     """
     import torch
 
@@ -129,7 +131,7 @@ def rollout_episodes(
     from lerobot_umift.evaluation.step_log import fused_forces, step_row
     from lerobot_umift.sim.env import UmiftEnv
 
-    policy, preprocessor, postprocessor = load_policy(policy_path, device)
+    policy, preprocessor, postprocessor = loaded or load_policy(policy_path, device)
     image_size = image_size or trained_image_size(policy.config)
     env = UmiftEnv(task, scenario=scenario, observation_height=image_size, observation_width=image_size)
     geometry = env.loop_config.geometry

@@ -74,8 +74,9 @@ def two_plans(tiny_policy_dir):
     """The first two re-plans of a real rollout of the tiny policy in the wiping sim."""
     from lerobot_umift.evaluation.rollout import load_policy, rollout_episodes
 
-    (trace,) = rollout_episodes(tiny_policy_dir, "WhiteboardWipe-v0", "normal", [5], max_steps=8, keep_plans=True)
-    policy, _, postprocessor = load_policy(tiny_policy_dir)
+    loaded = load_policy(tiny_policy_dir)
+    (trace,) = rollout_episodes(tiny_policy_dir, "WhiteboardWipe-v0", "normal", [5], max_steps=8, keep_plans=True, loaded=loaded)
+    policy, _, postprocessor = loaded
     return policy, postprocessor, trace
 
 
