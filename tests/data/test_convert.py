@@ -115,7 +115,7 @@ def test_the_public_zarr_replay_buffer_converts(tmp_path, hf_home):
         state, blocks = split_raw_state(states[episodes == e], rows)
         assert np.all(np.diff(sample_indices(blocks)) == 1)
         # ts_pose_fb_0 is used as the TCP pose as it is.
-        assert np.allclose(state[:, 0], state[:, 0])  # finite
+        assert np.all(np.isfinite(state))
         pose_x = sessions[e].world_T_camera[:, 0, 3]
         assert pose_x.min() - 1e-6 <= state[:, 0].min() and state[:, 0].max() <= pose_x.max() + 1e-6
         width = sessions[e].width_m
