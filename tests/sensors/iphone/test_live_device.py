@@ -182,7 +182,8 @@ def test_lerobot_record_with_the_live_source(tmp_path, hf_home):
     assert result.returncode == 0, result.stderr[-3000:]
     dataset = LeRobotDataset("local/live", root=tmp_path / "dataset")
     # LeRobot's loop takes a frame every 0.1 s while the episode's 1 s lasts; a step that overruns on a loaded
-    # machine (8 frames once in CI) costs frames, never samples, so the counts below scale with the frames.
+    # machine (8 frames once in CI) costs frames; a frame up to one period late still holds every sample since
+    # the one before (the block has room for two periods), so the counts below scale with the frames.
     frames = dataset.num_frames
     assert dataset.num_episodes == 1 and 3 <= frames <= 10
     states = np.stack([dataset[i]["observation.state"].numpy() for i in range(dataset.num_frames)])
