@@ -186,7 +186,7 @@ def test_lerobot_record_with_the_live_source(tmp_path, hf_home):
     # the one before (the block has room for two periods), so the counts below scale with the frames.
     frames = dataset.num_frames
     assert dataset.num_episodes == 1 and 3 <= frames <= 10
-    states = np.stack([dataset[i]["observation.state"].numpy() for i in range(dataset.num_frames)])
+    states = np.stack([dataset[i]["observation.state"].numpy() for i in range(frames)])
     state, blocks = split_raw_state(states, block_rows_from_names(dataset.features["observation.state"]["names"]))
     assert np.all(np.isfinite(state))
     # ArUco widths of the phone's frames, within 2 mm.
