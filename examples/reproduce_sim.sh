@@ -122,13 +122,9 @@ fi
 
 reports=("$WORK/eval"); [ "$WILD" = 1 ] && reports+=("$WORK/eval_wild")
 $BIN/umift report "${reports[@]}" --output "$WORK/report"
-# docs/results.md: the generated part is rewritten; a hand-written discussion after the marker line is kept.
-MARKER='<!-- discussion: kept when examples/reproduce_sim.sh rewrites the tables above -->'
-mkdir -p "$(dirname "$RESULTS")"
-discussion=$(awk -v m="$MARKER" '$0 == m {keep = 1} keep' "$RESULTS" 2>/dev/null || true)
+# docs/results.md: the generated part (run header, tables, stage times) is rewritten; the title and summary
+# above it and the discussion below it are kept (lerobot_umift/evaluation/results_doc.py).
 {
-  echo "# Simulated reproduction of the UMI-FT policy comparison"
-  echo
   echo "Produced by \`examples/reproduce_sim.sh\` on device $DEVICE: ${EPISODES:-the paper counts of} demonstrations per task,"
   echo "batch $BATCH, warm-up a tenth of the steps (steps per policy: the train lines of the stage times below), seed $SEED for recording and training,"
   echo "eval seed 1000, $EVAL_EPISODES episodes per scenario; wall time of the run that finished it: $(( ($(date +%s) - start) / 60 )) min."
@@ -141,8 +137,6 @@ discussion=$(awk -v m="$MARKER" '$0 == m {keep = 1} keep' "$RESULTS" 2>/dev/null
   echo '```'
   cat "$TIMINGS"
   echo '```'
-  echo
-  if [ -n "$discussion" ]; then echo "$discussion"; else echo "$MARKER"; fi
-} > "$RESULTS"
+} > "$WORK/report/generated.md"
+$BIN/python -m lerobot_umift.evaluation.results_doc "$WORK/report/generated.md" "$RESULTS"
 cp "$WORK"/report/*.png "$(dirname "$RESULTS")"/ 2>/dev/null || true
-echo "wrote $RESULTS"
