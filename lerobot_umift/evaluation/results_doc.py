@@ -11,6 +11,7 @@ before :data:`GENERATED_BEGIN` (the title and the summary) and everything from
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 TITLE = "# Simulated reproduction of the UMI-FT policy comparison"
@@ -19,7 +20,7 @@ GENERATED_END = "<!-- discussion: kept when examples/reproduce_sim.sh rewrites t
 
 
 class ResultsDocError(ValueError):
-    """The page's markers are out of order; the message says how to mend it."""
+    """The page's markers are missing or out of order; the message says how to mend it."""
 
 
 def splice_generated(existing: str | None, generated: str) -> str:
@@ -27,7 +28,8 @@ def splice_generated(existing: str | None, generated: str) -> str:
 
     ``existing`` is the page's current text (None when there is no page yet). A page without the
     begin marker keeps nothing before the generated part but the title; a page without either
-    marker is kept whole under the end marker, so a rerun never loses text written by hand.
+    marker is kept whole under the end marker, and a page with the begin marker alone is refused,
+    so a rerun never loses text written by hand.
     """
     generated = generated.strip("\n")
     if GENERATED_BEGIN in generated or GENERATED_END in generated:
@@ -35,18 +37,20 @@ def splice_generated(existing: str | None, generated: str) -> str:
     lines = (existing or "").splitlines()
     begin = lines.index(GENERATED_BEGIN) if GENERATED_BEGIN in lines else None
     end = lines.index(GENERATED_END) if GENERATED_END in lines else None
+    if begin is not None and end is None:
+        raise ResultsDocError(
+            f"the page has the generated-part marker (line {begin + 1}) but no discussion marker, so what follows it "
+            f"cannot be told from the tables: add the line {GENERATED_END!r} where the hand-written discussion starts"
+        )
     if begin is not None and end is not None and end < begin:
         raise ResultsDocError(
             f"the discussion marker comes before the generated-part marker (lines {end + 1} and {begin + 1}): "
             f"put the line {GENERATED_BEGIN!r} above {GENERATED_END!r}"
         )
-    if begin is not None:
-        head = "\n".join(lines[:begin]).rstrip("\n")
-    else:
-        head = TITLE
+    head = "\n".join(lines[:begin]).rstrip("\n") if begin is not None else TITLE
     if end is not None:
         tail = "\n".join(lines[end:])
-    elif existing and existing.strip() and begin is None:
+    elif existing and existing.strip():
         tail = GENERATED_END + "\n\n" + existing.strip("\n")
     else:
         tail = GENERATED_END
@@ -60,7 +64,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("page", type=Path, help="the results page to update, e.g. docs/results.md")
     args = parser.parse_args(argv)
     existing = args.page.read_text() if args.page.exists() else None
-    text = splice_generated(existing, args.generated.read_text())
+    try:
+        text = splice_generated(existing, args.generated.read_text())
+    except ResultsDocError as error:
+        print(f"{args.page} left as it was: {error}", file=sys.stderr)
+        return 2
     args.page.parent.mkdir(parents=True, exist_ok=True)
     args.page.write_text(text)
     print(f"wrote {args.page}")

@@ -83,6 +83,12 @@ def test_markers_out_of_order_name_the_fix():
         splice_generated(PAGE, f"Tables.\n{GENERATED_END}\n")
 
 
+def test_a_page_that_lost_its_discussion_marker_is_refused_not_overwritten():
+    page = PAGE.replace(GENERATED_END + "\n", "")
+    with pytest.raises(ResultsDocError, match="add the line"):
+        splice_generated(page, "Tables.")
+
+
 def test_the_command_line_writes_the_page(tmp_path):
     generated = tmp_path / "generated.md"
     generated.write_text("Tables from the run.\n")
@@ -103,3 +109,16 @@ def test_the_projects_results_page_keeps_its_summary_and_runs_on_a_rerun():
     rerun = splice_generated(page, "Tables.")
     assert rerun.startswith(summary)
     assert rerun.rstrip().endswith(page.split(GENERATED_END)[1].rstrip())  # trailing blank lines are not content
+
+
+def test_the_command_line_refuses_a_broken_page_and_leaves_it_as_it_was(tmp_path):
+    generated = tmp_path / "generated.md"
+    generated.write_text("Tables from the run.\n")
+    page = tmp_path / "results.md"
+    broken = PAGE.replace(GENERATED_END + "\n", "")
+    page.write_text(broken)
+    result = subprocess.run([sys.executable, "-m", "lerobot_umift.evaluation.results_doc", str(generated), str(page)],
+                            capture_output=True, text=True)
+    assert result.returncode == 2
+    assert "left as it was" in result.stderr and GENERATED_END in result.stderr
+    assert page.read_text() == broken
