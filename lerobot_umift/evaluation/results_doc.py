@@ -42,7 +42,7 @@ def splice_generated(existing: str | None, generated: str) -> str:
             f"the page has the generated-part marker (line {begin + 1}) but no discussion marker, so what follows it "
             f"cannot be told from the tables: add the line {GENERATED_END!r} where the hand-written discussion starts"
         )
-    if begin is not None and end is not None and end < begin:
+    if begin is not None and end < begin:  # begin without end was refused above
         raise ResultsDocError(
             f"the discussion marker comes before the generated-part marker (lines {end + 1} and {begin + 1}): "
             f"put the line {GENERATED_BEGIN!r} above {GENERATED_END!r}"

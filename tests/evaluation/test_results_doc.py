@@ -37,6 +37,11 @@ The discussion of run B.
 """
 
 
+def _splice_from_the_command_line(generated: Path, page: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "lerobot_umift.evaluation.results_doc", str(generated), str(page)],
+                          capture_output=True, text=True)
+
+
 def test_a_rerun_replaces_only_the_generated_part():
     page = splice_generated(PAGE, "New tables: ACP 5/5.\n")
     assert "Old tables" not in page
@@ -95,7 +100,8 @@ def test_the_command_line_writes_the_page(tmp_path):
     page = tmp_path / "docs" / "results.md"
     page.parent.mkdir()
     page.write_text(PAGE)
-    subprocess.run([sys.executable, "-m", "lerobot_umift.evaluation.results_doc", str(generated), str(page)], check=True)
+    result = _splice_from_the_command_line(generated, page)
+    assert result.returncode == 0, result.stderr
     text = page.read_text()
     assert "Tables from the run." in text and "Old tables" not in text
     assert "A summary written by hand" in text and "The discussion of run B." in text
@@ -117,8 +123,7 @@ def test_the_command_line_refuses_a_broken_page_and_leaves_it_as_it_was(tmp_path
     page = tmp_path / "results.md"
     broken = PAGE.replace(GENERATED_END + "\n", "")
     page.write_text(broken)
-    result = subprocess.run([sys.executable, "-m", "lerobot_umift.evaluation.results_doc", str(generated), str(page)],
-                            capture_output=True, text=True)
+    result = _splice_from_the_command_line(generated, page)
     assert result.returncode == 2
     assert "left as it was" in result.stderr and GENERATED_END in result.stderr
     assert page.read_text() == broken
