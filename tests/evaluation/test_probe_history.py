@@ -19,7 +19,7 @@ def _random_states(n: int, steps: int, seed: int) -> torch.Tensor:
     return state
 
 
-def testreanchored_history_keeps_the_current_pose_and_carries_the_other_frames_motion():
+def test_reanchored_history_keeps_the_current_pose_and_carries_the_other_frames_motion():
     from lerobot_umift.evaluation.probe import reanchored_history
 
     state = _random_states(4, 2, seed=0)
