@@ -1,1 +1,2 @@
-"""Evaluating policies in simulation: force traces of rollouts, and the paper-layout report of eval runs."""
+"""Evaluating policies in simulation: rollouts with force traces and step logs, probes of what a checkpoint
+reads, small-sample statistics, and the paper-layout report of eval runs with the results page it fills."""
