@@ -17,14 +17,53 @@ from lerobot.teleoperators.teleoperator import Teleoperator
 from lerobot_umift.data.dataset_features import action_of, observation_of
 from lerobot_umift.features import HANDHELD_ACTION_NAMES, raw_state_names
 from lerobot_umift.recording.assembler import StreamDropout
-from lerobot_umift.recording.device import HandheldDevice, acquire_device, release_device
+from lerobot_umift.recording.device import HandheldDevice, HandheldSourceSettings, acquire_device, release_device
 
 from .config_umi_ft_handheld import UmiFtHandheldConfig, UmiFtHandheldTeleopConfig
 
 logger = logging.getLogger(__name__)
 
 
-class UmiFtHandheld(Robot):
+class _SharedDeviceSide:
+    """The lifecycle both sides share: each joins the one :class:`HandheldDevice` of its settings.
+
+    The robot side (observations) and the teleoperator side (actions) of ``lerobot-record`` are two
+    objects over one device connection; the first to connect opens it, the last to disconnect closes it.
+    The device has no motors, so there is nothing to calibrate or configure.
+    """
+
+    settings: HandheldSourceSettings
+    _device: HandheldDevice | None
+
+    @property
+    def is_connected(self) -> bool:
+        """Whether the shared device is connected."""
+        return self._device is not None and self._device.connected
+
+    def connect(self, calibrate: bool = True) -> None:
+        """Connect (or join) the shared device."""
+        self._device = acquire_device(self.settings)
+        self._device.connect()
+
+    @property
+    def is_calibrated(self) -> bool:
+        """The device has no motors to calibrate."""
+        return True
+
+    def calibrate(self) -> None:
+        """Nothing to calibrate here: CoinFT calibration is a file (see `umift coinft calibrate`)."""
+
+    def configure(self) -> None:
+        """Nothing to configure."""
+
+    def disconnect(self) -> None:
+        """Leave the shared device (the last user disconnects it)."""
+        if self._device is not None:
+            release_device(self.settings)
+            self._device = None
+
+
+class UmiFtHandheld(_SharedDeviceSide, Robot):
     """The recorder side of the handheld device (``--robot.type=umi_ft_handheld``)."""
 
     config_class = UmiFtHandheldConfig
@@ -58,27 +97,6 @@ class UmiFtHandheld(Robot):
         """The handheld action: TCP pose9 + gripper width (the teleoperator's keys)."""
         return dict.fromkeys(HANDHELD_ACTION_NAMES, float)
 
-    @property
-    def is_connected(self) -> bool:
-        """Whether the shared device is connected."""
-        return self._device is not None and self._device.connected
-
-    def connect(self, calibrate: bool = True) -> None:
-        """Connect (or join) the shared device."""
-        self._device = acquire_device(self.settings)
-        self._device.connect()
-
-    @property
-    def is_calibrated(self) -> bool:
-        """The device has no motors to calibrate."""
-        return True
-
-    def calibrate(self) -> None:
-        """Nothing to calibrate here: CoinFT calibration is a file (see `umift coinft calibrate`)."""
-
-    def configure(self) -> None:
-        """Nothing to configure."""
-
     def get_observation(self) -> dict:
         """Assemble the frame at the device's current time."""
         if self._device is None:
@@ -94,14 +112,8 @@ class UmiFtHandheld(Robot):
         """A handheld device has nothing to actuate: the action is returned as recorded."""
         return action
 
-    def disconnect(self) -> None:
-        """Leave the shared device (the last user disconnects it)."""
-        if self._device is not None:
-            release_device(self.settings)
-            self._device = None
 
-
-class UmiFtHandheldTeleop(Teleoperator):
+class UmiFtHandheldTeleop(_SharedDeviceSide, Teleoperator):
     """The action side of the handheld device (``--teleop.type=umi_ft_handheld``)."""
 
     config_class = UmiFtHandheldTeleopConfig
@@ -123,27 +135,6 @@ class UmiFtHandheldTeleop(Teleoperator):
         """No feedback."""
         return {}
 
-    @property
-    def is_connected(self) -> bool:
-        """Whether the shared device is connected."""
-        return self._device is not None and self._device.connected
-
-    def connect(self, calibrate: bool = True) -> None:
-        """Connect (or join) the shared device."""
-        self._device = acquire_device(self.settings)
-        self._device.connect()
-
-    @property
-    def is_calibrated(self) -> bool:
-        """Nothing to calibrate."""
-        return True
-
-    def calibrate(self) -> None:
-        """Nothing to calibrate."""
-
-    def configure(self) -> None:
-        """Nothing to configure."""
-
     def get_action(self) -> dict:
         """The pose and width of the frame the robot side assembled last (or a fresh one)."""
         if self._device is None:
@@ -152,9 +143,3 @@ class UmiFtHandheldTeleop(Teleoperator):
 
     def send_feedback(self, feedback: dict) -> None:
         """No feedback channel."""
-
-    def disconnect(self) -> None:
-        """Leave the shared device."""
-        if self._device is not None:
-            release_device(self.settings)
-            self._device = None
