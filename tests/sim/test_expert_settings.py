@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from lerobot_umift.sim.experts import EXPERTS, BulbExpertConfig, SkewerExpertConfig
+from lerobot_umift.sim.experts import EXPERTS, BulbExpertConfig, SkewerExpertConfig, WipeExpertConfig
 from lerobot_umift.sim.experts.settings import ExpertSettingError, expert_config_with, parse_settings
 
 
@@ -62,3 +62,24 @@ def test_pairs_need_an_equals_sign_and_a_name_once():
         parse_settings(["align_first"])
     with pytest.raises(ExpertSettingError, match="given twice"):
         parse_settings(["stiff=1", "stiff=0"])
+
+
+@pytest.mark.parametrize(
+    ("config_class", "settings", "message"),
+    [
+        (WipeExpertConfig, {"press_force_range_n": "12,8"}, r"WipeExpertConfig.press_force_range_n must be \(low, high\) with 0 <= low <= high"),
+        (WipeExpertConfig, {"speed_range_m_s": "0,0.1"}, "speed_range_m_s must be positive speeds"),
+        (WipeExpertConfig, {"hover_m": "-0.01"}, "hover_m must be positive"),
+        (SkewerExpertConfig, {"push_speed_m_s": "0"}, "push_speed_m_s must be positive"),
+        (SkewerExpertConfig, {"aim_error_m": "-0.001"}, "aim_error_m must be >= 0"),
+    ],
+)
+def test_every_expert_checks_its_ranges(config_class, settings, message):
+    with pytest.raises(ExpertSettingError, match=message):
+        expert_config_with(config_class, settings)
+
+
+def test_a_skewer_push_margin_may_be_negative_but_ordered():
+    assert expert_config_with(SkewerExpertConfig, {"push_margin_range_n": "-3,-1"}).push_margin_range_n == (-3.0, -1.0)
+    with pytest.raises(ExpertSettingError, match=r"push_margin_range_n must be \(low, high\) with -inf <= low <= high"):
+        expert_config_with(SkewerExpertConfig, {"push_margin_range_n": "2,1"})

@@ -2,9 +2,25 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any, ClassVar
 
 import numpy as np
+
+
+def check_ranges(config: Any, names: Iterable[str], floor: float = 0.0) -> None:
+    """Raise ValueError unless each named ``(low, high)`` field of ``config`` has ``floor <= low <= high``."""
+    for name in names:
+        low, high = getattr(config, name)
+        if not (floor <= low <= high):
+            raise ValueError(f"{type(config).__name__}.{name} must be (low, high) with {floor:g} <= low <= high, got {(low, high)}")
+
+
+def check_positive(config: Any, names: Iterable[str]) -> None:
+    """Raise ValueError unless each named field of ``config`` is > 0."""
+    for name in names:
+        if not getattr(config, name) > 0:
+            raise ValueError(f"{type(config).__name__}.{name} must be positive, got {getattr(config, name)}")
 
 
 class ScriptedExpert:

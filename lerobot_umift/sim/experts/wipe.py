@@ -20,7 +20,7 @@ from lerobot_umift.control.stiffness import K_MAX_N_PER_M
 from lerobot_umift.geometry import log_so3, make_transform
 from lerobot_umift.geometry.se3 import exp_so3, rot_z
 from lerobot_umift.sim.env import acp_action
-from lerobot_umift.sim.experts.base import ScriptedExpert
+from lerobot_umift.sim.experts.base import ScriptedExpert, check_positive, check_ranges
 
 PRESS_RAMP_STEPS = 6
 _DOWN = np.diag([1.0, -1.0, -1.0])  # TCP approach along -z, grasp axis along -y world
@@ -35,6 +35,7 @@ class WipeExpertConfig:
         press_force_range_n: felt-on-board force the virtual offset asks for.
         press_stiffness_range_n_per_m: compliant stiffness while pressing.
         speed_range_m_s: free-space and stroke speed of the reference.
+        hover_m: height above the grasp point that the descent onto the eraser starts from.
     """
 
     grasp_force_range_n: tuple[float, float] = (12.0, 18.0)
@@ -42,6 +43,12 @@ class WipeExpertConfig:
     press_stiffness_range_n_per_m: tuple[float, float] = (300.0, 600.0)
     speed_range_m_s: tuple[float, float] = (0.12, 0.18)
     hover_m: float = 0.08
+
+    def __post_init__(self) -> None:
+        check_ranges(self, ("grasp_force_range_n", "press_force_range_n", "press_stiffness_range_n_per_m", "speed_range_m_s"))
+        if not self.speed_range_m_s[0] > 0:
+            raise ValueError(f"WipeExpertConfig.speed_range_m_s must be positive speeds, got {self.speed_range_m_s}")
+        check_positive(self, ("hover_m",))
 
 
 class WipeExpert(ScriptedExpert):
