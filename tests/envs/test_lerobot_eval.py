@@ -1,4 +1,4 @@
-"""``lerobot-eval --env.type=umift`` runs a (tiny, random) acp_umift policy end to end and writes its video."""
+"""``lerobot-eval --env.type=umift`` runs a (tiny, random) acp_umift policy end to end on each task and writes its video."""
 
 from __future__ import annotations
 
@@ -8,16 +8,27 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 
-def test_lerobot_eval_runs_on_the_umift_env(tmp_path, hf_home, tiny_policy_dir, tiny_policy_image):
-    policy_dir = tiny_policy_dir
+
+# one lerobot-eval run costs ~20 s on a CPU: the skewering one runs with the slow tests
+@pytest.mark.parametrize(
+    ("task", "scene"),
+    [
+        ("WhiteboardWipe-v0", "lab"),
+        pytest.param("SkewerZucchini-v0", "lab", marks=pytest.mark.slow),
+        ("BulbInsertion-v0", "wild_test"),
+    ],
+)
+def test_lerobot_eval_runs_on_the_umift_env(tmp_path, hf_home, tiny_policy_dir, tiny_policy_image, task, scene):
     output = tmp_path / "eval"
     command = [
         str(Path(sys.executable).with_name("lerobot-eval")),
-        f"--policy.path={policy_dir}",
+        f"--policy.path={tiny_policy_dir}",
         "--policy.device=cpu",
         "--env.type=umift",
-        "--env.task=WhiteboardWipe-v0",
+        f"--env.task={task}",
+        f"--env.scene={scene}",
         f"--env.observation_height={tiny_policy_image}",
         f"--env.observation_width={tiny_policy_image}",
         "--env.episode_length=4",
