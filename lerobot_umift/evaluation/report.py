@@ -8,7 +8,9 @@ the folder layout ``.../<task>/<policy variant>/<scenario>/`` is used). A ``forc
 The in-the-wild study (SPEC 7) is told apart by two optional keys of ``umift_run.json``:
 ``"scene"`` (the surroundings it was evaluated in, default ``lab``) and ``"training_data"`` (what
 the policy was trained on, default ``lab``). Runs in the lab scene on lab data fill the paper's
-per-task tables; every other run goes to the in-the-wild table, one row per training data.
+per-task tables; every other run goes to the in-the-wild table, one row per training data. Where
+that table has a lab-scene column (the in-the-wild policy evaluated in the lab too), its lab-data
+cell is the main tables' run of the same policy and scenario.
 
 Several runs of one policy on one scenario (``lerobot-eval`` at two ``--seed`` values into two
 folders, say) are pooled: their episodes and successes add up (:func:`pool_runs`).
@@ -216,9 +218,18 @@ def ordering_lines(
     return lines
 
 
-def wild_table(runs: list[EvalRun]) -> str:
-    """The in-the-wild study: one row per (policy, training data), one column per (task, scenario, scene)."""
-    columns = sorted({(run.task, run.scenario, run.scene) for run in runs})
+def wild_table(runs: list[EvalRun], lab_runs: list[EvalRun] = ()) -> str:
+    """The in-the-wild study: one row per (policy, training data), one column per (task, scenario, scene).
+
+    A column in the lab scene (the in-the-wild data's policy evaluated where the lab data was
+    recorded, as a reference) takes its lab-data cell from ``lab_runs``, the main tables' runs of the
+    same policy, task and scenario. The paper's figure is that of the held-out scene only.
+    """
+    lab_columns = {(task, scenario) for task, scenario, scene in {(r.task, r.scenario, r.scene) for r in runs} if scene == LAB}
+    policies = {run.policy for run in runs}
+    references = [r for r in lab_runs if (r.task, r.scenario) in lab_columns and r.policy in policies]
+    runs = [*runs, *references]
+    columns = sorted({(run.task, run.scenario, run.scene) for run in runs}, key=lambda c: (c[0], c[1], c[2] == LAB, c[2]))
     rows = sorted({(run.policy, run.training_data) for run in runs}, key=lambda r: (r[1] != LAB, r))
     header = "| Policy | Training data | " + " | ".join(f"{t} [{s}] in {scene}" for t, s, scene in columns) + " | Paper |"
     lines = ["### In the wild", "", header, "|" + "---|" * (len(columns) + 3)]
@@ -227,7 +238,7 @@ def wild_table(runs: list[EvalRun]) -> str:
         for column in columns:
             match = [r for r in runs if (r.policy, r.training_data) == (policy, data) and (r.task, r.scenario, r.scene) == column]
             cells.append(f"{match[0].successes}/{match[0].episodes}" if match else "-")
-        paper = [PAPER_WILD_RESULTS.get(task, {}).get(data) for task, _, _ in columns]
+        paper = [PAPER_WILD_RESULTS.get(task, {}).get(data) for task, _, scene in columns if scene != LAB]
         paper_cell = ", ".join(f"{k}/{n}" for k, n in (p for p in paper if p)) or "-"
         lines.append(f"| {policy} | {data} | " + " | ".join(cells) + f" | {paper_cell} |")
     return "\n".join(lines)
@@ -317,7 +328,7 @@ def write_report(paths: list[str | Path], output: str | Path) -> tuple[Path, str
         if plot is not None:
             sections.append(f"\n![forces]({plot.name})")
     if wild:
-        sections.append(wild_table(wild))
+        sections.append(wild_table(wild, runs))
     markdown = "\n\n".join(sections)
     if runs:
         chart = bar_chart(runs, output / "success.png")

@@ -56,6 +56,24 @@ def test_tables_follow_the_paper_layout_and_the_wild_study_is_separate(tmp_path,
     assert (tmp_path / "report" / "success.png").stat().st_size > 5_000
 
 
+def test_the_wild_table_takes_the_lab_data_row_of_a_lab_scene_column_from_the_main_table(tmp_path):
+    """In-the-wild data evaluated in the lab scene too: its lab-data cell is the main table's run; the paper's figure stays the held-out scene's."""
+    task = "SkewerZucchini-v0"
+    _eval_output(tmp_path / "eval" / task / "acp" / "normal", 6, 10)  # lab data, lab scene: the main table's run
+    _eval_output(tmp_path / "eval" / task / "dp" / "normal", 0, 10)  # another policy: not in the wild table
+    for data, scene, k in (("lab", "wild_test", 1), ("in-the-wild", "wild_test", 4), ("in-the-wild", "lab", 5)):
+        write_run_info(_eval_output(tmp_path / "wild" / data / scene, k, 10), "acp", task, "normal", scene=scene, training_data=data)
+
+    _, markdown = write_report([tmp_path / "eval", tmp_path / "wild"], tmp_path / "report")
+    main, wild = markdown.split("### In the wild")
+    assert "| ACP | 6/10 | 60 % | 80 % |" in main  # still in the main table
+    header = next(line for line in wild.splitlines() if line.startswith("| Policy"))
+    assert header.index("in wild_test") < header.index("in lab")  # the study's scene first
+    assert "| ACP | lab | 1/10 | 6/10 | 4/20 |" in wild
+    assert "| ACP | in-the-wild | 4/10 | 5/10 | 20/20 |" in wild
+    assert "| DP |" not in wild
+
+
 def test_runs_of_one_policy_and_scenario_in_several_folders_are_pooled(tmp_path):
     """Two eval seeds written to two folders count as one run of all their episodes."""
     task = "SkewerZucchini-v0"
