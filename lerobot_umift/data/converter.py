@@ -23,9 +23,18 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_umift.data.dataset_card import write_dataset_card
-from lerobot_umift.data.dataset_features import action_of, handheld_dataset_features, observation_of
+from lerobot_umift.data.dataset_features import handheld_dataset_features
 from lerobot_umift.features import wrench_block_rows
-from lerobot_umift.recording.assembler import AssemblerConfig, FrameAssembler, HandheldFrame, StreamDropout, public_camera_T_tcp, resize_rgbd
+from lerobot_umift.recording.assembler import (
+    AssemblerConfig,
+    FrameAssembler,
+    HandheldFrame,
+    StreamDropout,
+    action_of,
+    observation_of,
+    public_camera_T_tcp,
+    resize_rgbd,
+)
 from lerobot_umift.recording.replay import ReplaySource
 from lerobot_umift.recording.session import RawSession, SessionError, read_laptop_streams, read_session
 

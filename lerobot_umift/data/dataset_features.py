@@ -7,10 +7,6 @@ action features and runs them through LeRobot's own default processors, as ``ler
 
 from __future__ import annotations
 
-import numpy as np
-
-from lerobot_umift.features import HANDHELD_ACTION_NAMES, raw_state_names, wrench_block_rows
-
 
 def handheld_robot(fps: int, image_height: int, image_width: int):
     """A (never connected) ``umi_ft_handheld`` robot with this frame shape: its features are the contract."""
@@ -41,16 +37,3 @@ def handheld_dataset_features(fps: int, image_height: int = 240, image_width: in
             use_videos=use_videos,
         ),
     )
-
-
-def observation_of(frame, fps: int) -> dict:
-    """A :class:`HandheldFrame` as the robot's observation dict (the same keys ``get_observation`` returns)."""
-    names = raw_state_names(wrench_block_rows(fps))
-    observation: dict = {"rgb": frame.rgb, "depth": frame.depth_m}
-    observation.update(zip(names, np.concatenate([frame.state, frame.wrench_block.reshape(-1)]).tolist()))
-    return observation
-
-
-def action_of(frame) -> dict:
-    """The handheld action of a frame: its own TCP pose9 and gripper width (what the teleoperator returns)."""
-    return dict(zip(HANDHELD_ACTION_NAMES, frame.state[: len(HANDHELD_ACTION_NAMES)].tolist()))

@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from lerobot_umift.features import STATE_DIM, WRENCH_BLOCK_NAMES, wrench_block_rows
+from lerobot_umift.features import HANDHELD_ACTION_NAMES, STATE_DIM, WRENCH_BLOCK_NAMES, raw_state_names, wrench_block_rows
 from lerobot_umift.geometry import make_transform, matrix_to_pose9, rot_x
 from lerobot_umift.recording.alignment import index_at_or_before, wrench_block, wrench_window
 from lerobot_umift.recording.streams import TimedStream
@@ -106,6 +106,19 @@ class HandheldFrame:
     wrench_window: np.ndarray
     wrench_block: np.ndarray
     block_overflow: int
+
+
+def observation_of(frame: HandheldFrame, fps: int) -> dict:
+    """A :class:`HandheldFrame` as the ``umi_ft_handheld`` robot's observation dict (the same keys ``get_observation`` returns)."""
+    names = raw_state_names(wrench_block_rows(fps))
+    observation: dict = {"rgb": frame.rgb, "depth": frame.depth_m}
+    observation.update(zip(names, np.concatenate([frame.state, frame.wrench_block.reshape(-1)]).tolist()))
+    return observation
+
+
+def action_of(frame: HandheldFrame) -> dict:
+    """The handheld action of a frame: its own TCP pose9 and gripper width (what the teleoperator returns)."""
+    return dict(zip(HANDHELD_ACTION_NAMES, frame.state[: len(HANDHELD_ACTION_NAMES)].tolist()))
 
 
 class FrameAssembler:

@@ -14,9 +14,8 @@ import logging
 from lerobot.robots.robot import Robot
 from lerobot.teleoperators.teleoperator import Teleoperator
 
-from lerobot_umift.data.dataset_features import action_of, observation_of
 from lerobot_umift.features import HANDHELD_ACTION_NAMES, raw_state_names
-from lerobot_umift.recording.assembler import StreamDropout
+from lerobot_umift.recording.assembler import StreamDropout, action_of, observation_of
 from lerobot_umift.recording.device import HandheldDevice, HandheldSourceSettings, acquire_device, release_device
 
 from .config_umi_ft_handheld import UmiFtHandheldConfig, UmiFtHandheldTeleopConfig

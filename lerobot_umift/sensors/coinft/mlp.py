@@ -8,13 +8,14 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-from lerobot_umift.sensors.coinft.calibration import LAYER_SIZES
-
 
 class CoinFTMLP(nn.Module):
-    """The SPEC 2 calibration MLP on normalised inputs: Linear+ReLU hidden layers, linear output."""
+    """The SPEC 2 calibration MLP on normalised inputs: Linear+ReLU hidden layers, linear output.
 
-    def __init__(self, layer_sizes: Sequence[int] = LAYER_SIZES) -> None:
+    ``layer_sizes`` runs from the 12 inputs to the 6 outputs; SPEC 2's is ``calibration.LAYER_SIZES``.
+    """
+
+    def __init__(self, layer_sizes: Sequence[int]) -> None:
         super().__init__()
         sizes = tuple(int(s) for s in layer_sizes)
         if len(sizes) < 2 or any(s <= 0 for s in sizes):
