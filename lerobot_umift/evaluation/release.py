@@ -195,9 +195,9 @@ def counterfactual_cases(policy, postprocessor, before: Plan, at_event: Plan, dr
 
 def probe_event(checkpoint: str | Path, task: str, scenario: str | None, seed: int, draws: int = 32,
                 image_size: int | None = None, device: str = "cpu", max_steps: int | None = None,
-                event: str = RELEASE) -> EventReport:
-    """Roll ``checkpoint`` on ``seed`` (as ``umift rollout`` does) and probe the first ``event`` (``release`` of a held
-    object, or ``soften`` while holding it)."""
+                event: str = RELEASE, scene: str = "lab") -> EventReport:
+    """Roll ``checkpoint`` on ``seed`` in ``scene`` (as ``umift rollout`` does) and probe the first ``event`` (``release``
+    of a held object, or ``soften`` while holding it)."""
     from lerobot_umift.evaluation.rollout import load_policy, rollout_episodes
 
     if draws < 1:
@@ -206,7 +206,7 @@ def probe_event(checkpoint: str | Path, task: str, scenario: str | None, seed: i
         raise ValueError(f"unknown event {event!r}; one of {EVENTS}")
     loaded = load_policy(checkpoint, device)
     (trace,) = rollout_episodes(checkpoint, task, scenario, [seed], image_size, device, max_steps, keep_plans=True,
-                                loaded=loaded)
+                                loaded=loaded, scene=scene)
     if not trace.plans:
         raise ValueError(f"{checkpoint} exposes no re-plans (last_plan_observation): probe-release reads acp_umift policies")
     forces = tuple(float(plan.action[GRASP_FORCE_INDEX]) for plan in trace.plans)
@@ -224,14 +224,14 @@ def probe_event(checkpoint: str | Path, task: str, scenario: str | None, seed: i
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``umift probe-release``."""
-    check_policy_and_scene(args.checkpoint, args.task, args.scenario)
+    check_policy_and_scene(args.checkpoint, args.task, args.scenario, args.scene)
     if args.event == SOFTEN:
         variant = json.loads((Path(args.checkpoint) / "config.json").read_text()).get("variant")
         if variant != "acp":
             raise SystemExit(f"{args.checkpoint} is the {variant!r} variant, which commands no stiffness (it is always "
                              "stiff): --event soften reads acp-variant policies; use --event release")
     report = probe_event(args.checkpoint, args.task, args.scenario, args.seed, args.draws, args.image_size, args.device,
-                         args.max_steps, args.event)
+                         args.max_steps, args.event, args.scene)
     print("\n".join(report.lines()))
     return 0
 

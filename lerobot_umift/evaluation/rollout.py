@@ -114,6 +114,7 @@ def rollout_episodes(
     log_steps: bool = False,
     keep_plans: bool = False,
     loaded: tuple | None = None,
+    scene: str = "lab",
 ) -> Iterator[ForceTrace]:
     """One episode of the policy per seed (policy and env loaded once), each with its forces and outcome.
 
@@ -124,6 +125,8 @@ def rollout_episodes(
     policies only, which expose ``last_plan_observation``). ``image_size`` (the cameras' side) defaults to
     the one the policy was trained on. ``loaded`` is :func:`load_policy`'s ``(policy, preprocessor,
     postprocessor)`` of ``policy_path`` when the caller already holds it (it is then not loaded again).
+    ``scene`` is the surroundings the cameras see (:mod:`lerobot_umift.sim.scenes_wild`: ``lab``, ``wild_00`` ..
+    ``wild_14``, ``wild_test``), as ``lerobot-eval --env.scene``.
     """
     import torch
 
@@ -133,7 +136,7 @@ def rollout_episodes(
 
     policy, preprocessor, postprocessor = loaded or load_policy(policy_path, device)
     image_size = image_size or trained_image_size(policy.config)
-    env = UmiftEnv(task, scenario=scenario, observation_height=image_size, observation_width=image_size)
+    env = UmiftEnv(task, scenario=scenario, observation_height=image_size, observation_width=image_size, scene=scene)
     geometry = env.loop_config.geometry
     depth_unit = getattr(policy.config, "depth_unit", "mm")
     limit = min(env.task_impl.max_episode_steps, max_steps or env.task_impl.max_episode_steps)
@@ -195,8 +198,8 @@ def outcome_summary(traces: Iterable[ForceTrace]) -> str:
     return f"{counts.get(SUCCESS, 0)}/{len(traces)} success" + (f"; {others}" if others else "")
 
 
-def check_policy_and_scene(checkpoint: str | Path, task: str, scenario: str | None) -> None:
-    """Refuse, with the fix, a folder that is not a policy and an unknown task or scenario, before the policy loads."""
+def check_policy_and_scene(checkpoint: str | Path, task: str, scenario: str | None, scene: str = "lab") -> None:
+    """Refuse, with the fix, a folder that is not a policy and an unknown task, scenario or scene, before the policy loads."""
     if not (Path(checkpoint) / "config.json").is_file():
         raise SystemExit(f"{checkpoint} is not a policy folder (no config.json): pass the pretrained_model folder "
                          "lerobot-train wrote, e.g. outputs/train/checkpoints/last/pretrained_model")
@@ -206,13 +209,20 @@ def check_policy_and_scene(checkpoint: str | Path, task: str, scenario: str | No
         task_class(task)(scenario)
     except UnknownNameError as error:
         raise SystemExit(f"{error} (--task, --scenario)") from None
+    from lerobot_umift.sim.scenes_wild import SCENES
+
+    if scene not in SCENES:
+        raise SystemExit(f"unknown scene {scene!r} (--scene): use lab, wild_00 .. wild_14 (the in-the-wild training scenes) "
+                         "or wild_test (the held-out one)")
 
 
 def add_policy_in_sim_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments every command that rolls a checkpoint in a sim task takes: the checkpoint, the task, the
-    cameras' size, the device and a step limit (the scenario and seeds are each command's own)."""
+    surroundings, the cameras' size, the device and a step limit (the scenario and seeds are each command's own)."""
     parser.add_argument("checkpoint", help="a pretrained_model folder written by lerobot-train")
     parser.add_argument("--task", default="WhiteboardWipe-v0", help="the sim task (as --env.task of lerobot-eval)")
+    parser.add_argument("--scene", default="lab",
+                        help="what the cameras see around the task: lab, wild_00 .. wild_14 or wild_test (as --env.scene)")
     parser.add_argument("--image-size", type=int, default=None,
                         help="camera height and width (default: the image size of the policy's training dataset)")
     parser.add_argument("--device", default="cpu")
@@ -223,13 +233,13 @@ def run(args: argparse.Namespace) -> int:
     """Entry point of ``umift rollout``."""
     if args.episodes < 1:
         raise SystemExit(f"--episodes must be at least 1, got {args.episodes}")
-    check_policy_and_scene(args.checkpoint, args.task, args.scenario)
+    check_policy_and_scene(args.checkpoint, args.task, args.scenario, args.scene)
     from lerobot_umift.evaluation.step_log import write_step_log
 
     seeds = range(args.seed, args.seed + args.episodes)
     traces = []
     episodes = rollout_episodes(args.checkpoint, args.task, args.scenario, seeds, args.image_size, args.device, args.max_steps,
-                                log_steps=args.steps_out is not None)
+                                log_steps=args.steps_out is not None, scene=args.scene)
     for trace in episodes:
         traces.append(trace)
         if args.steps_out is not None:

@@ -112,3 +112,30 @@ def test_cli_refuses_a_folder_that_is_not_a_policy_and_unknown_names(tmp_path, t
         main(["rollout", str(tmp_path)])
     with pytest.raises(SystemExit, match="--episodes must be at least 1"):
         main(["rollout", str(tmp_path), "--episodes", "0"])
+
+
+def test_a_rollout_in_another_scene_sees_other_surroundings_of_the_same_scene(tiny_policy_dir):
+    """``scene`` (``umift rollout --scene``) changes what the cameras see, not where things are."""
+    import torch
+
+    from lerobot_umift import features as F
+    from lerobot_umift.evaluation.rollout import load_policy, rollout_episodes
+
+    loaded = load_policy(tiny_policy_dir)
+    first_plans = {}
+    for scene in ("lab", "wild_test"):
+        (trace,) = rollout_episodes(tiny_policy_dir, "SkewerZucchini-v0", "normal", [3], max_steps=1, keep_plans=True,
+                                    loaded=loaded, scene=scene)
+        first_plans[scene] = trace.plans[0].observation
+    lab, wild = first_plans["lab"], first_plans["wild_test"]
+    torch.testing.assert_close(lab["observation.state"], wild["observation.state"])  # the same robot and scene
+    assert (lab[F.RGB_KEY] - wild[F.RGB_KEY]).abs().mean() > 0.02  # in other surroundings
+
+
+def test_cli_refuses_an_unknown_scene_before_the_policy_loads(tmp_path, tiny_policy_dir):
+    from lerobot_umift.cli import main
+
+    with pytest.raises(SystemExit, match=r"unknown scene 'wild_99' \(--scene\): use lab, wild_00 .. wild_14"):
+        main(["rollout", str(tiny_policy_dir), "--scene", "wild_99"])
+    with pytest.raises(SystemExit, match=r"unknown scene 'garden' \(--scene\)"):
+        main(["probe-release", str(tiny_policy_dir), "--scene", "garden"])
