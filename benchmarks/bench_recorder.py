@@ -33,9 +33,8 @@ def main() -> None:
     from lerobot.utils.feature_utils import build_dataset_frame
 
     from lerobot_umift.data.dataset_features import handheld_dataset_features
-    from lerobot_umift.recording.assembler import action_of, observation_of
     from lerobot_umift.recording.alignment import unblock
-    from lerobot_umift.recording.assembler import AssemblerConfig, FrameAssembler
+    from lerobot_umift.recording.assembler import AssemblerConfig, FrameAssembler, action_of, observation_of
     from lerobot_umift.recording.replay import ReplaySource
     from lerobot_umift.recording.synthetic import synthetic_session
 
