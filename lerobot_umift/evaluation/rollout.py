@@ -209,11 +209,12 @@ def check_policy_and_scene(checkpoint: str | Path, task: str, scenario: str | No
         task_class(task)(scenario)
     except UnknownNameError as error:
         raise SystemExit(f"{error} (--task, --scenario)") from None
-    from lerobot_umift.sim.scenes_wild import SCENES
+    from lerobot_umift.sim.scenes_wild import UnknownSceneError, check_scene
 
-    if scene not in SCENES:
-        raise SystemExit(f"unknown scene {scene!r} (--scene): use lab, wild_00 .. wild_14 (the in-the-wild training scenes) "
-                         "or wild_test (the held-out one)")
+    try:
+        check_scene(scene)
+    except UnknownSceneError as error:
+        raise SystemExit(f"{error} (--scene)") from None
 
 
 def add_policy_in_sim_arguments(parser: argparse.ArgumentParser) -> None:

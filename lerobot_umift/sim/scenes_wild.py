@@ -90,10 +90,15 @@ def _object(index: int, shape: str, rng: np.random.Generator, near: bool, table_
     )
 
 
-def build_scene(name: str, table_top_z_m: float = 0.0) -> WildScene:
-    """The scene called ``name`` (see :data:`SCENES`); raises :class:`UnknownSceneError` for others."""
+def check_scene(name: str) -> None:
+    """Raise :class:`UnknownSceneError`, naming the valid scenes, unless ``name`` is one of :data:`SCENES`."""
     if name not in SCENES:
         raise UnknownSceneError(f"unknown scene {name!r}; valid scenes: lab, wild_00 .. wild_14 (training), {TEST_SCENE} (held out)")
+
+
+def build_scene(name: str, table_top_z_m: float = 0.0) -> WildScene:
+    """The scene called ``name`` (see :data:`SCENES`); raises :class:`UnknownSceneError` for others."""
+    check_scene(name)
     if name == "lab":
         return WildScene(name, ModelFragment(), 0, frozenset(), held_out=False)
     held_out = name == TEST_SCENE

@@ -135,7 +135,8 @@ def test_a_rollout_in_another_scene_sees_other_surroundings_of_the_same_scene(ti
 def test_cli_refuses_an_unknown_scene_before_the_policy_loads(tmp_path, tiny_policy_dir):
     from lerobot_umift.cli import main
 
-    with pytest.raises(SystemExit, match=r"unknown scene 'wild_99' \(--scene\): use lab, wild_00 .. wild_14"):
+    with pytest.raises(SystemExit, match=r"unknown scene 'wild_99'; valid scenes: lab, wild_00 .. wild_14 \(training\), "
+                                         r"wild_test \(held out\) \(--scene\)"):
         main(["rollout", str(tiny_policy_dir), "--scene", "wild_99"])
-    with pytest.raises(SystemExit, match=r"unknown scene 'garden' \(--scene\)"):
+    with pytest.raises(SystemExit, match=r"unknown scene 'garden'; valid scenes: .* \(--scene\)"):
         main(["probe-release", str(tiny_policy_dir), "--scene", "garden"])
