@@ -225,7 +225,7 @@ def wild_table(runs: list[EvalRun], lab_runs: list[EvalRun] = ()) -> str:
     recorded, as a reference) takes its lab-data cell from ``lab_runs``, the main tables' runs of the
     same policy, task and scenario. The paper's figure is that of the held-out scene only.
     """
-    lab_columns = {(task, scenario) for task, scenario, scene in {(r.task, r.scenario, r.scene) for r in runs} if scene == LAB}
+    lab_columns = {(r.task, r.scenario) for r in runs if r.scene == LAB}
     policies = {run.policy for run in runs}
     references = [r for r in lab_runs if (r.task, r.scenario) in lab_columns and r.policy in policies]
     runs = [*runs, *references]

@@ -16,6 +16,13 @@ def check_ranges(config: Any, names: Iterable[str], floor: float = 0.0) -> None:
             raise ValueError(f"{type(config).__name__}.{name} must be (low, high) with {floor:g} <= low <= high, got {(low, high)}")
 
 
+def check_non_negative(config: Any, names: Iterable[str]) -> None:
+    """Raise ValueError unless each named field of ``config`` is >= 0."""
+    for name in names:
+        if not getattr(config, name) >= 0:
+            raise ValueError(f"{type(config).__name__}.{name} must be >= 0, got {getattr(config, name)}")
+
+
 def check_positive(config: Any, names: Iterable[str]) -> None:
     """Raise ValueError unless each named field of ``config`` is > 0."""
     for name in names:

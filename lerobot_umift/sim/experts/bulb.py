@@ -32,7 +32,7 @@ from lerobot_umift.control.stiffness import K_MAX_N_PER_M, STIFF_TRANSLATION_N_P
 from lerobot_umift.geometry import make_transform
 from lerobot_umift.geometry.se3 import rot_z
 from lerobot_umift.sim.env import acp_action
-from lerobot_umift.sim.experts.base import ScriptedExpert, check_positive, check_ranges
+from lerobot_umift.sim.experts.base import ScriptedExpert, check_non_negative, check_positive, check_ranges
 from lerobot_umift.sim.experts.motion import move_towards
 from lerobot_umift.sim.tasks.bulb import CLEAR_DEPTH_M, LOCK_DEG, PIN_HEIGHT_M, PIN_RADIUS_M, SEATED_DEPTH_M
 
@@ -76,8 +76,7 @@ class BulbExpertConfig:
         check_ranges(self, ("grasp_force_range_n", "push_force_range_n"))
         check_positive(self, ("search_force_n", "release_force_n", "stiffness_n_per_m", "search_speed_deg_s", "twist_speed_deg_s",
                               "speed_m_s", "align_speed_m_s"))
-        if self.height_error_m < 0:
-            raise ValueError(f"BulbExpertConfig.height_error_m must be >= 0, got {self.height_error_m}")
+        check_non_negative(self, ("height_error_m",))
 
 
 class BulbExpert(ScriptedExpert):

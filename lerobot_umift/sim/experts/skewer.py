@@ -21,7 +21,7 @@ import numpy as np
 from lerobot_umift.control.stiffness import K_MAX_N_PER_M
 from lerobot_umift.geometry import make_transform
 from lerobot_umift.sim.env import acp_action
-from lerobot_umift.sim.experts.base import ScriptedExpert, check_positive, check_ranges
+from lerobot_umift.sim.experts.base import ScriptedExpert, check_non_negative, check_positive, check_ranges
 from lerobot_umift.sim.experts.motion import move_towards
 
 REFERENCE_LEAD_M = 0.003  # how far the pushing reference may run ahead of the measured TCP
@@ -55,8 +55,7 @@ class SkewerExpertConfig:
         check_ranges(self, ("grasp_force_range_n", "push_stiffness_range_n_per_m"))
         check_ranges(self, ("push_margin_range_n",), floor=-np.inf)  # a negative margin pushes below the puncture force
         check_positive(self, ("speed_m_s", "push_speed_m_s"))
-        if self.aim_error_m < 0:
-            raise ValueError(f"SkewerExpertConfig.aim_error_m must be >= 0, got {self.aim_error_m}")
+        check_non_negative(self, ("aim_error_m",))
         if self.grasp_force_override_n is not None and self.grasp_force_override_n < 0:
             raise ValueError(f"SkewerExpertConfig.grasp_force_override_n must be >= 0 or None, got {self.grasp_force_override_n}")
 
