@@ -50,3 +50,19 @@ class ScriptedExpert:
         """Start this episode's draws from ``seed`` (no change when it is None)."""
         if seed is not None:
             self.rng = np.random.default_rng(seed)
+
+    def start_episode(self, env: Any, seed: int | None, first_phase: str) -> dict[str, Any]:
+        """The start every expert's ``reset`` shares: reseed, bind the unwrapped env, put the
+        reference at the robot's TCP pose and enter ``first_phase``; returns the privileged state."""
+        self.reseed(seed)
+        self.env = env.unwrapped
+        state = self.env.privileged_state()
+        self.dt_s = 1.0 / self.env.fps
+        self.reference = state["world_T_tcp"].copy()
+        self.next_phase(first_phase)
+        return state
+
+    def next_phase(self, phase: str) -> None:
+        """Enter ``phase``, counting its steps from 0."""
+        self.phase = phase
+        self.phase_steps = 0

@@ -87,25 +87,15 @@ class BulbExpert(ScriptedExpert):
 
     def reset(self, env, seed: int | None = None) -> None:
         """Draw the forces and the height-estimate error; start from the robot's pose; with ``seed``, the draws are that seed's alone."""
-        self.reseed(seed)
+        state = self.start_episode(env, seed, "grasp")
         c = self.config
-        self.env = env.unwrapped
-        state = self.env.privileged_state()
         self.grasp_force_n = float(self.rng.uniform(*c.grasp_force_range_n))
         self.push_force_n = float(self.rng.uniform(*c.push_force_range_n))
         self.collar_z_estimate = float(state["collar_top_m"][2] + self.rng.uniform(-c.height_error_m, c.height_error_m))
-        self.dt_s = 1.0 / self.env.fps
-        self.reference = state["world_T_tcp"].copy()
         self.width_m = state["grip_width_m"] - 0.002
-        self.phase = "grasp"
-        self.phase_steps = 0
         self.tcp_T_bulb: np.ndarray | None = None
         self.search_start_z: float | None = None
         self.twisted_deg = 0.0
-
-    def _next(self, phase: str) -> None:
-        self.phase = phase
-        self.phase_steps = 0
 
     def _tcp_for_bottom(self, bottom_z: float) -> np.ndarray:
         """The TCP pose (current reference yaw) that puts the bulb's base bottom on the socket axis at ``bottom_z``."""
@@ -142,7 +132,7 @@ class BulbExpert(ScriptedExpert):
             if state["handed_over"] and state["grasp_force_n"] > 0.8 * self.grasp_force_n and self.phase_steps > 3:
                 self.tcp_T_bulb = np.linalg.inv(state["world_T_tcp"]) @ state["world_T_bulb"]
                 self.socket_xy = state["collar_top_m"][:2].copy()
-                self._next("align" if c.align_first else "carry")
+                self.next_phase("align" if c.align_first else "carry")
             return self._action(0.0)
         # planned heights of the base bottom, from the estimated collar top
         landing = self.collar_z_estimate - (PIN_HEIGHT_M - PIN_RADIUS_M)  # pins resting on the collar top
@@ -151,17 +141,17 @@ class BulbExpert(ScriptedExpert):
             over_socket[2, 3] = self.reference[2, 3]  # sideways only
             self.reference, arrived = move_towards(self.reference, over_socket, c.align_speed_m_s * self.dt_s)
             if arrived:
-                self._next("carry")
+                self.next_phase("carry")
             return self._action(0.0)
         if self.phase == "carry":
             self.reference, arrived = move_towards(self.reference, self._tcp_for_bottom(landing + 0.015), c.speed_m_s * self.dt_s)
             if arrived:
-                self._next("approach")
+                self.next_phase("approach")
             return self._action(0.0)
         if self.phase == "approach":
             self.reference, arrived = move_towards(self.reference, self._tcp_for_bottom(landing + 0.003), 0.03 * self.dt_s)
             if arrived:
-                self._next("search")
+                self.next_phase("search")
             return self._action(0.0)
         if self.phase == "search":
             self.reference = self._tcp_for_bottom(landing)
@@ -169,16 +159,16 @@ class BulbExpert(ScriptedExpert):
                 self.search_start_z = self._measured_bottom_z(state)
             if self.phase_steps > 3:
                 if self._measured_bottom_z(state) < self.search_start_z - _DROP_M:
-                    self._next("push")
+                    self.next_phase("push")
                     return self._action(c.search_force_n)
                 self._turn(c.search_speed_deg_s * self.dt_s)
             return self._action(c.search_force_n)
         if self.phase == "push":
             self.reference = self._tcp_for_bottom(self.collar_z_estimate - CLEAR_DEPTH_M - 0.001)
             if self._measured_bottom_z(state) < self.search_start_z - _CLEAR_DROP_M and self.phase_steps > 2:
-                self._next("twist")
+                self.next_phase("twist")
             elif self.phase_steps > 25:
-                self._next("twist")  # as far as it goes
+                self.next_phase("twist")  # as far as it goes
             return self._action(self.push_force_n)
         if self.phase == "twist":
             step = min(c.twist_speed_deg_s * self.dt_s, LOCK_DEG - self.twisted_deg)
@@ -186,7 +176,7 @@ class BulbExpert(ScriptedExpert):
                 self._turn(step)
                 self.twisted_deg += step
             elif self.phase_steps > 2:
-                self._next("release")
+                self.next_phase("release")
             return self._action(self.push_force_n)
         # release: ease off; the spring lifts the pins into the notches
         self.reference = self._tcp_for_bottom(self.collar_z_estimate - SEATED_DEPTH_M)

@@ -68,25 +68,15 @@ class SkewerExpert(ScriptedExpert):
 
     def reset(self, env, seed: int | None = None) -> None:
         """Draw this episode's forces and aim error; start from the robot's pose; with ``seed``, the draws are that seed's alone."""
-        self.reseed(seed)
+        state = self.start_episode(env, seed, "grasp")
         c = self.config
-        self.env = env.unwrapped
-        state = self.env.privileged_state()
         self.grasp_force_n = float(self.rng.uniform(*c.grasp_force_range_n))
         self.push_force_n = state["puncture_force_n"] + float(self.rng.uniform(*c.push_margin_range_n))
         self.push_k = float(self.rng.uniform(*c.push_stiffness_range_n_per_m))
         self.aim_error = self.rng.uniform(-c.aim_error_m, c.aim_error_m, 2) + np.asarray(c.aim_offset_m, dtype=float)
-        self.dt_s = 1.0 / self.env.fps
-        self.reference = state["world_T_tcp"].copy()
         self.width_m = 2 * state["slice_radius_m"] - 0.002  # just inside the slice: the force term sets the squeeze
         self.grasp_target_n = self.grasp_force_n if c.grasp_force_override_n is None else c.grasp_force_override_n
-        self.phase = "grasp"
-        self.phase_steps = 0
         self.tcp_T_slice: np.ndarray | None = None
-
-    def _next(self, phase: str) -> None:
-        self.phase = phase
-        self.phase_steps = 0
 
     def _goal_for_slice_bottom(self, state, height_above_tip_m: float) -> np.ndarray:
         """The TCP pose that puts the slice's centre over the tip (plus aim error), its bottom ``height`` above it."""
@@ -103,21 +93,21 @@ class SkewerExpert(ScriptedExpert):
         phase = self.phase
         if phase == "grasp":
             if state["handed_over"] and state["grasp_force_n"] > 0.8 * self.grasp_target_n and self.phase_steps > GRASP_SETTLE_STEPS:
-                self._next("carry")
+                self.next_phase("carry")
             elif self.phase_steps > 15:  # the position-only grasp never reaches a force target: go anyway
-                self._next("carry")
+                self.next_phase("carry")
         if self.phase == "carry":
             if self.tcp_T_slice is None:
                 self.tcp_T_slice = np.linalg.inv(state["world_T_tcp"]) @ state["world_T_slice"]
             goal = self._goal_for_slice_bottom(state, 0.012)
             self.reference, arrived = move_towards(self.reference, goal, self.config.speed_m_s * self.dt_s)
             if arrived:
-                self._next("lower")
+                self.next_phase("lower")
         elif self.phase == "lower":
             goal = self._goal_for_slice_bottom(state, 0.002)
             self.reference, arrived = move_towards(self.reference, goal, 0.03 * self.dt_s)
             if arrived:
-                self._next("push")
+                self.next_phase("push")
         elif self.phase == "push":
             return self._push(state)
         return acp_action(self.reference, self.reference, K_MAX_N_PER_M, self.width_m, self.grasp_target_n)

@@ -59,18 +59,12 @@ class WipeExpert(ScriptedExpert):
 
     def reset(self, env, seed: int | None = None) -> None:
         """Draw this episode's forces/speeds and start from the robot's pose; with ``seed``, the draws are that seed's alone."""
-        self.reseed(seed)
+        state = self.start_episode(env, seed, "approach")
         c = self.config
-        self.env = env.unwrapped
-        state = self.env.privileged_state()
         self.grasp_force_n = float(self.rng.uniform(*c.grasp_force_range_n))
         self.press_force_n = float(self.rng.uniform(*c.press_force_range_n))
         self.press_k = float(self.rng.uniform(*c.press_stiffness_range_n_per_m))
         self.speed_m_s = float(self.rng.uniform(*c.speed_range_m_s))
-        self.dt_s = 1.0 / self.env.fps
-        self.reference = state["world_T_tcp"].copy()
-        self.phase = "approach"
-        self.phase_steps = 0
         self.width_m = 0.08
         self.grasp_target_n = 0.0
         self.grasp_offset_m = None  # TCP height above the felt bottom once grasped
@@ -91,10 +85,6 @@ class WipeExpert(ScriptedExpert):
         rotation = goal[:3, :3] if angle <= max_angle else self.reference[:3, :3] @ exp_so3(omega * (max_angle / angle))
         self.reference = make_transform(rotation, position)
         return distance <= step and angle <= max_angle
-
-    def _next(self, phase: str) -> None:
-        self.phase = phase
-        self.phase_steps = 0
 
     def _stiff_action(self) -> np.ndarray:
         return acp_action(self.reference, self.reference, K_MAX_N_PER_M, self.width_m, self.grasp_target_n)
@@ -117,22 +107,22 @@ class WipeExpert(ScriptedExpert):
             self.width_m = width + 0.03
             goal = make_transform(grasp_rotation, eraser[:3, 3] + [0.0, 0.0, grasp_height + self.config.hover_m])
             if self._move_towards(goal):
-                self._next("descend")
+                self.next_phase("descend")
         elif phase == "descend":
             goal = make_transform(grasp_rotation, eraser[:3, 3] + [0.0, 0.0, grasp_height])
             if self._move_towards(goal, 0.08) and self.phase_steps > 3:
-                self._next("grasp")
+                self.next_phase("grasp")
         elif phase == "grasp":
             # width target just inside the eraser: the force term then sets the squeeze (SPEC 4 grasp law)
             self.width_m = max(width - 0.002, 0.0)
             self.grasp_target_n = self.grasp_force_n
             if state["grasp_force_n"] > 0.8 * self.grasp_force_n and self.phase_steps > 5:
-                self._next("lift")
+                self.next_phase("lift")
         elif phase == "lift":
             goal = make_transform(self.reference[:3, :3], self.reference[:3, 3] * [1, 1, 0] + [0, 0, state["table_top_z_m"] + 0.12])
             if self._move_towards(goal, 0.1):
                 self.grasp_offset_m = float(state["world_T_tcp"][2, 3] - eraser[2, 3])
-                self._next("transfer")
+                self.next_phase("transfer")
         elif phase in ("transfer", "lower", "press", "stroke"):
             return self._wipe(state, width, phase)
         return self._stiff_action()
@@ -156,12 +146,12 @@ class WipeExpert(ScriptedExpert):
         if phase == "transfer":
             goal = make_transform(_DOWN, [self.lane_x, start_y, contact_z + 0.04])
             if self._move_towards(goal):
-                self._next("lower")
+                self.next_phase("lower")
             return self._stiff_action()
         if phase == "lower":
             goal = make_transform(_DOWN, [self.lane_x, start_y, contact_z + 0.003])
             if self._move_towards(goal, 0.05):
-                self._next("press")
+                self.next_phase("press")
             return self._stiff_action()
         # press / stroke: compliant along the approach axis, virtual target below the surface; the
         # offset ramps in over PRESS_RAMP_STEPS so the light virtual mass does not slam the board
@@ -171,7 +161,7 @@ class WipeExpert(ScriptedExpert):
         virtual[:3, 3] += down * (ramp * self.press_force_n / self.press_k)
         if phase == "press":
             if self.phase_steps >= PRESS_RAMP_STEPS + 2:
-                self._next("stroke")
+                self.next_phase("stroke")
         else:
             target_y = end_y if self.stroke_sign < 0 else start_y
             goal = make_transform(_DOWN, [self.lane_x, target_y, contact_z])
