@@ -59,7 +59,7 @@ class WipeExpert(ScriptedExpert):
 
     def reset(self, env, seed: int | None = None) -> None:
         """Draw this episode's forces/speeds and start from the robot's pose; with ``seed``, the draws are that seed's alone."""
-        state = self.start_episode(env, seed, "approach")
+        self.start_episode(env, seed, "approach")
         c = self.config
         self.grasp_force_n = float(self.rng.uniform(*c.grasp_force_range_n))
         self.press_force_n = float(self.rng.uniform(*c.press_force_range_n))
