@@ -16,6 +16,7 @@ from .ema import EmaSchedule
 VARIANTS = ("acp", "dp_force", "dp")
 DEPTH_UNITS = {"mm": 1e-3, "m": 1.0}
 VIRTUAL_TARGET_ENCODINGS = ("pose", "spring_force")
+IMAGE_FEATURE_NORMS = ("none", "batch")
 # The model-space names of the virtual target's position under virtual_target_encoding=spring_force.
 SPRING_FORCE_NAMES = ("spring_force.fx", "spring_force.fy", "spring_force.fz")
 
@@ -86,6 +87,12 @@ class AcpUmiftConfig(PreTrainedConfig):
         vision_feature_stage: backbone stage (timm ``out_indices``) whose map the soft-argmax reads.
         spatial_softmax_keypoints: keypoints of the soft-argmax.
         crop_ratio: random crop side fraction in training, centre crop at inference (SPEC 6: 0.95).
+        image_feature_norm: what the image features pass through before the fusion. ``none`` (SPEC 6):
+            nothing. ``batch``: a ``BatchNorm1d`` over each feature, so every feature reaches the head
+            with unit spread across samples. A soft-argmax over a near-flat attention map returns
+            keypoints that hardly move from scene to scene (the bulb's first frames: a spread of
+            0.001 in image units, against 0.03 on wiping's): a linear readout still finds the scene
+            in them, but the head receives a near-constant conditioning.
         color_jitter: brightness/contrast/saturation jitter amplitude on RGB in training (0 disables).
         depth_unit: unit of the depth images the policy receives, ``mm`` or ``m``.
         depth_clip_m: depth is clipped to [0, depth_clip_m] and scaled to [0, 1] (SPEC 6: 0.5 m).
@@ -142,6 +149,7 @@ class AcpUmiftConfig(PreTrainedConfig):
     vision_feature_stage: int = -1
     spatial_softmax_keypoints: int = 32
     crop_ratio: float = 0.95
+    image_feature_norm: str = "none"
     color_jitter: float = 0.2
     depth_unit: str = "mm"
     depth_clip_m: float = 0.5
@@ -240,6 +248,10 @@ class AcpUmiftConfig(PreTrainedConfig):
         if self.spatial_softmax_keypoints < 1:
             raise ValueError(
                 f"AcpUmiftConfig.spatial_softmax_keypoints must be >= 1, got {self.spatial_softmax_keypoints}"
+            )
+        if self.image_feature_norm not in IMAGE_FEATURE_NORMS:
+            raise ValueError(
+                f"AcpUmiftConfig.image_feature_norm must be one of {IMAGE_FEATURE_NORMS}, got {self.image_feature_norm!r}"
             )
         if not 0 < self.crop_ratio <= 1:
             raise ValueError(f"AcpUmiftConfig.crop_ratio must be in (0, 1], got {self.crop_ratio}")

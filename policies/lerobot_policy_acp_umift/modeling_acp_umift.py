@@ -35,6 +35,7 @@ from .pose_ops import dataset_action_to_model, model_action_to_absolute, pose9_t
 logger = logging.getLogger(__name__)
 
 OBS_KEYS = (OBS_STATE, UF.RGB_KEY, UF.DEPTH_KEY, UF.WRENCH_WINDOW_KEY)
+FEATURE_NORM_EPS = 1e-8  # variance floor of the image-feature BatchNorm (std 1e-4 in image units)
 # Smallest normalisation range per kind of dimension, so a constant label (e.g. stiffness always
 # k_max in a free-space dataset) does not blow up.
 _MIN_RANGE = {"position": 1e-3, "stiffness": 1.0, "width": 1e-3, "force": 0.1, "spring_force": 0.1}
@@ -197,7 +198,8 @@ def _read_dataset_columns(dataset_meta) -> dict[str, np.ndarray] | None:
 
 class ImageEncoder(nn.Module):
     """A timm backbone over one image stream: crop (random in training) + resize, normalise, then one
-    feature vector: the backbone's pooled/CLS feature, or a spatial soft-argmax over a stage's map."""
+    feature vector: the backbone's pooled/CLS feature, or a spatial soft-argmax over a stage's map,
+    standardised across the batch where ``image_feature_norm`` is ``batch``."""
 
     def __init__(self, config: AcpUmiftConfig):
         super().__init__()
@@ -232,6 +234,10 @@ class ImageEncoder(nn.Module):
             self.feature_dim = 2 * config.spatial_softmax_keypoints
         else:
             self.feature_dim = self.backbone.num_features
+        # eps far below BatchNorm's 1e-5: keypoint spreads of 1e-3 (variance 1e-6) must come out at unit scale
+        self.feature_norm = (
+            nn.BatchNorm1d(self.feature_dim, eps=FEATURE_NORM_EPS) if config.image_feature_norm == "batch" else nn.Identity()
+        )
 
     def crop_resize(self, images: Tensor, random: bool | None = None) -> Tensor:
         """(N, C, H, W) -> (N, C, S, S): random crop in training (or where ``random``), centre crop otherwise, then resize."""
@@ -258,9 +264,9 @@ class ImageEncoder(nn.Module):
     def encode_cropped(self, images: Tensor) -> Tensor:
         """Features of images already cropped and resized by :meth:`crop_resize`."""
         features = self.backbone((images - self.mean) / self.std)
-        if self.keypoints is None:
-            return features
-        return self.keypoints(features[-1]).flatten(1)
+        if self.keypoints is not None:
+            features = self.keypoints(features[-1]).flatten(1)
+        return self.feature_norm(features)
 
 
 def color_jitter(images: Tensor, amplitude: float) -> Tensor:

@@ -322,7 +322,7 @@ def test_mismatched_features_fail_at_construction():
      ({"drop_n_last_frames": -1}, "drop_n_last_frames"), ({"vision_pool": "max"}, "vision_pool"),
      ({"spatial_softmax_keypoints": 0}, "spatial_softmax_keypoints"), ({"optimizer_backbone_lr": 0.0}, "optimizer_backbone_lr"),
      ({"virtual_target_encoding": "offset"}, "virtual_target_encoding"),
-     ({"reference_loss_weight": 0.0}, "reference_loss_weight")],
+     ({"reference_loss_weight": 0.0}, "reference_loss_weight"), ({"image_feature_norm": "layer"}, "image_feature_norm")],
 )
 def test_bad_config_names_the_field(kwargs, field):
     from lerobot_policy_acp_umift import AcpUmiftConfig
@@ -509,6 +509,60 @@ def test_spatial_softmax_policy_trains_every_module_and_round_trips(tmp_path):
     loaded = AcpUmiftPolicy.from_pretrained(tmp_path)
     assert loaded.config.vision_pool == "spatial_softmax"
     loaded.eval()
+    torch.testing.assert_close(loaded.select_action(dict(observation), noise=noise), before, rtol=0, atol=0)
+
+
+def test_batch_feature_norm_gives_keypoints_that_barely_move_unit_spread():
+    """A small object moving a few pixels moves near-flat soft-argmax keypoints by little; ``batch``
+    standardises each feature over the batch in training and over its running statistics after."""
+    from lerobot_policy_acp_umift.modeling_acp_umift import ImageEncoder
+
+    def scenes(generator):  # a bright static disc (the held bulb) and a faint small dot that moves
+        images, _ = _blob_images(64, 32, generator)
+        still, _ = _blob_images(1, 32, torch.Generator().manual_seed(5))
+        return 0.9 * still + 0.1 * images
+
+    spreads = {}
+    for norm in ("none", "batch"):
+        torch.manual_seed(0)
+        encoder = ImageEncoder(tiny_config(vision_backbone="test_convnext", vision_pool="spatial_softmax",
+                                           vision_feature_stage=1, crop_ratio=1.0, image_feature_norm=norm))
+        encoder.train()
+        generator = torch.Generator().manual_seed(0)
+        with torch.no_grad():
+            for _ in range(200):  # running statistics settle (momentum 0.1)
+                encoder(scenes(generator))
+            encoder.eval()
+            spreads[norm] = encoder(scenes(torch.Generator().manual_seed(1))).std(0)
+    assert spreads["none"].median() < 0.01, spreads["none"]  # the keypoints hardly move from scene to scene
+    assert spreads["batch"].median() == pytest.approx(1.0, abs=0.2)
+
+
+def test_batch_feature_norm_statistics_act_and_round_trip(tmp_path):
+    """The running statistics are what the averaged model acts with and what a checkpoint keeps."""
+    from lerobot_policy_acp_umift import AcpUmiftPolicy
+
+    policy = _policy(vision_backbone="test_convnext", vision_pool="spatial_softmax", vision_feature_stage=1,
+                     image_feature_norm="batch")
+    policy.train()
+    optimizer = torch.optim.Adam(policy.get_optim_params(), lr=1e-3)
+    for seed in range(3):
+        loss, _ = policy.forward(make_batch(seed=seed))
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        policy.update()
+    trained = policy.model.rgb_encoder.feature_norm.running_mean
+    assert trained.abs().sum() > 0
+    torch.testing.assert_close(policy.acting_model.rgb_encoder.feature_norm.running_mean, trained, rtol=0, atol=0)
+    policy.eval()
+    observation = _observation(make_batch(seed=3))
+    noise = torch.randn(2, HORIZON, 21, generator=torch.Generator().manual_seed(9))
+    before = policy.select_action(dict(observation), noise=noise)
+    policy.save_pretrained(tmp_path)
+    loaded = AcpUmiftPolicy.from_pretrained(tmp_path)
+    loaded.eval()
+    torch.testing.assert_close(loaded.acting_model.rgb_encoder.feature_norm.running_mean, trained, rtol=0, atol=0)
     torch.testing.assert_close(loaded.select_action(dict(observation), noise=noise), before, rtol=0, atol=0)
 
 
