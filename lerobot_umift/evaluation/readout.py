@@ -16,6 +16,12 @@ by ridge regression cross-validated across episodes: an episode's frames are nev
 so a readout cannot pass by recognising the episode. Held-out R^2 per axis: near 1, the features
 say where the motion goes; near 0 or below, they do not.
 
+The readout standardises every feature, so it finds information at any scale; the head does not.
+Beside each R^2 the report gives the features' spread as the head receives them (the median over
+features of the standard deviation across frames): soft-argmax keypoints that hardly move from one
+scene to the next (0.001 of the image's half-width) feed the head a near-constant conditioning even
+where the readout finds the scene in them (``--policy.image_feature_norm=batch`` rescales them).
+
 ``umift probe-encoder CHECKPOINT --repo-id ... --root ...`` prints it.
 """
 
@@ -45,6 +51,14 @@ PIXELS = f"rgb pixels {PIXEL_READOUT_SIZE}x{PIXEL_READOUT_SIZE} grey"
 def tcp_frame_motion(world_T_now: np.ndarray, world_T_later: np.ndarray) -> np.ndarray:
     """(N, 3): where the TCP goes from ``world_T_now`` to ``world_T_later`` (both N x 4 x 4), in the TCP frame of now."""
     return relative_pose(world_T_now, world_T_later)[:, :3, 3]
+
+
+def median_feature_spread(features: np.ndarray) -> float:
+    """Median over the columns of ``features`` (N x D) of each column's standard deviation across the N rows."""
+    features = np.asarray(features, dtype=float)
+    if features.ndim != 2 or len(features) < 2:
+        raise ValueError(f"features must be N x D with N >= 2, got shape {features.shape}")
+    return float(np.median(features.std(0)))
 
 
 def grouped_ridge_r2(
@@ -95,6 +109,7 @@ class ReadoutReport:
     motion_std_m: tuple[float, float, float]
     r2: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     dims: dict[str, int] = field(default_factory=dict)
+    spread: dict[str, float] = field(default_factory=dict)
 
     def lines(self) -> list[str]:
         """The report as printed by ``umift probe-encoder``."""
@@ -102,10 +117,13 @@ class ReadoutReport:
         out = [
             f"{self.frames} frames (the first {self.first_frames} of {self.episodes} episodes); the TCP motion over the "
             f"next {self.ahead_steps} frames, in the TCP frame, spreads (std, mm) {spread}",
-            "held-out R^2 of a ridge readout (episodes never on both sides), x / y / z:",
+            "held-out R^2 of a ridge readout (episodes never on both sides), x / y / z; the features' median spread:",
         ]
         for name, r2 in self.r2.items():
-            out.append(f"  {name:30s} ({self.dims[name]:4d} features): " + " / ".join(f"{value:5.2f}" for value in r2))
+            out.append(
+                f"  {name:30s} ({self.dims[name]:4d} features): " + " / ".join(f"{value:5.2f}" for value in r2)
+                + f"   spread {self.spread[name]:.2g}"
+            )
         return out
 
 
@@ -150,14 +168,15 @@ def encoder_readout(
             FRESH_DEPTH: fresh_depth(depth),
             PIXELS: torch.nn.functional.interpolate(rgb.mean(1, keepdim=True), size=(PIXEL_READOUT_SIZE,) * 2, mode="area").flatten(1),
         }
-    r2, dims = {}, {}
+    r2, dims, spread = {}, {}, {}
     for name, values in feature_sets.items():
         values = values.float().numpy()
         r2[name] = tuple(float(v) for v in grouped_ridge_r2(values, motion, episode_of)[0])
         dims[name] = values.shape[1]
+        spread[name] = median_feature_spread(values)
     return ReadoutReport(
         frames=len(now), episodes=len(np.unique(episode_of)), first_frames=first_frames, ahead_steps=ahead_steps,
-        motion_std_m=tuple(float(v) for v in motion.std(0)), r2=r2, dims=dims,
+        motion_std_m=tuple(float(v) for v in motion.std(0)), r2=r2, dims=dims, spread=spread,
     )
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lerobot_umift.evaluation.readout import grouped_ridge_r2, tcp_frame_motion
+from lerobot_umift.evaluation.readout import grouped_ridge_r2, median_feature_spread, tcp_frame_motion
 from lerobot_umift.geometry import make_transform
 from lerobot_umift.geometry.se3 import rot_z
 
@@ -45,3 +45,13 @@ def test_bad_shapes_and_a_single_episode_are_refused():
         grouped_ridge_r2(np.zeros((4, 2)), np.zeros((4, 1)), np.zeros(4))
     with pytest.raises(ValueError, match="must agree"):
         grouped_ridge_r2(np.zeros((4, 2)), np.zeros((3, 1)), np.arange(4))
+
+
+def test_feature_spread_is_the_median_column_spread_and_ignores_the_offset():
+    rng = np.random.default_rng(0)
+    scales = np.array([1e-3, 2e-3, 5.0])
+    features = 0.7 + rng.standard_normal((4000, 3)) * scales  # a large common offset, small spreads
+    assert median_feature_spread(features) == pytest.approx(2e-3, rel=0.05)
+    assert median_feature_spread(np.ones((5, 4))) == 0.0
+    with pytest.raises(ValueError, match="N >= 2"):
+        median_feature_spread(np.ones((1, 4)))

@@ -217,6 +217,7 @@ def test_probe_encoder_reads_the_motion_out_of_every_feature_set(datasets, acp_c
     assert report.frames == 4 * report.episodes and report.episodes >= 2
     assert set(report.r2) == {TRAINED_RGB, TRAINED_DEPTH, TRAINED_RGB_RANDOM_CROP, TRAINED_DEPTH_RANDOM_CROP, FRESH_RGB, FRESH_DEPTH, PIXELS}
     assert report.dims[PIXELS] == 24 * 24 and report.dims[TRAINED_RGB] == report.dims[FRESH_RGB]
+    assert set(report.spread) == set(report.r2) and report.spread[PIXELS] > 0  # the frames differ
     assert all(np.isfinite(r2).all() and max(r2) <= 1.0 for r2 in report.r2.values())
     assert max(report.motion_std_m) > 0  # the synthetic episodes move
     assert encoder_readout(acp_checkpoint, "local/labelled", datasets / "labelled", first_frames=4, ahead_steps=3) == report
