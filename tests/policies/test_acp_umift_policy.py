@@ -491,9 +491,22 @@ def test_spatial_softmax_encoder_learns_where_an_object_is():
     assert error < 0.05, error
 
 
-def test_spatial_softmax_policy_trains_every_module_and_round_trips(tmp_path):
+def _saved_and_loaded_acts_alike(policy, path):
+    """Save ``policy`` to ``path``, load it back, assert both act alike on one batch; the loaded policy."""
     from lerobot_policy_acp_umift import AcpUmiftPolicy
 
+    policy.eval()
+    observation = _observation(make_batch(seed=3))
+    noise = torch.randn(2, HORIZON, 21, generator=torch.Generator().manual_seed(9))
+    before = policy.select_action(dict(observation), noise=noise)
+    policy.save_pretrained(path)
+    loaded = AcpUmiftPolicy.from_pretrained(path)
+    loaded.eval()
+    torch.testing.assert_close(loaded.select_action(dict(observation), noise=noise), before, rtol=0, atol=0)
+    return loaded
+
+
+def test_spatial_softmax_policy_trains_every_module_and_round_trips(tmp_path):
     policy = _policy(vision_backbone="test_convnext", vision_pool="spatial_softmax", vision_feature_stage=1)
     policy.train()
     loss, _ = policy.forward(make_batch())
@@ -501,15 +514,8 @@ def test_spatial_softmax_policy_trains_every_module_and_round_trips(tmp_path):
     for encoder in (policy.model.rgb_encoder, policy.model.depth_encoder):
         assert encoder.keypoints.nets.weight.grad.abs().sum() > 0
     assert [name for name, p in policy.model.named_parameters() if p.grad is None] == []
-    policy.eval()
-    observation = _observation(make_batch(seed=3))
-    noise = torch.randn(2, HORIZON, 21, generator=torch.Generator().manual_seed(9))
-    before = policy.select_action(dict(observation), noise=noise)
-    policy.save_pretrained(tmp_path)
-    loaded = AcpUmiftPolicy.from_pretrained(tmp_path)
+    loaded = _saved_and_loaded_acts_alike(policy, tmp_path)
     assert loaded.config.vision_pool == "spatial_softmax"
-    loaded.eval()
-    torch.testing.assert_close(loaded.select_action(dict(observation), noise=noise), before, rtol=0, atol=0)
 
 
 def test_batch_feature_norm_gives_keypoints_that_barely_move_unit_spread():
@@ -540,8 +546,6 @@ def test_batch_feature_norm_gives_keypoints_that_barely_move_unit_spread():
 
 def test_batch_feature_norm_statistics_act_and_round_trip(tmp_path):
     """The running statistics are what the averaged model acts with and what a checkpoint keeps."""
-    from lerobot_policy_acp_umift import AcpUmiftPolicy
-
     policy = _policy(vision_backbone="test_convnext", vision_pool="spatial_softmax", vision_feature_stage=1,
                      image_feature_norm="batch")
     policy.train()
@@ -555,15 +559,8 @@ def test_batch_feature_norm_statistics_act_and_round_trip(tmp_path):
     trained = policy.model.rgb_encoder.feature_norm.running_mean
     assert trained.abs().sum() > 0
     torch.testing.assert_close(policy.acting_model.rgb_encoder.feature_norm.running_mean, trained, rtol=0, atol=0)
-    policy.eval()
-    observation = _observation(make_batch(seed=3))
-    noise = torch.randn(2, HORIZON, 21, generator=torch.Generator().manual_seed(9))
-    before = policy.select_action(dict(observation), noise=noise)
-    policy.save_pretrained(tmp_path)
-    loaded = AcpUmiftPolicy.from_pretrained(tmp_path)
-    loaded.eval()
+    loaded = _saved_and_loaded_acts_alike(policy, tmp_path)
     torch.testing.assert_close(loaded.acting_model.rgb_encoder.feature_norm.running_mean, trained, rtol=0, atol=0)
-    torch.testing.assert_close(loaded.select_action(dict(observation), noise=noise), before, rtol=0, atol=0)
 
 
 def test_a_backbone_without_feature_maps_names_the_flag():
