@@ -266,6 +266,11 @@ class ImageEncoder(nn.Module):
         features = self.backbone((images - self.mean) / self.std)
         if self.keypoints is not None:
             features = self.keypoints(features[-1]).flatten(1)
+        if self.training and isinstance(self.feature_norm, nn.BatchNorm1d) and len(features) < 2:
+            raise ValueError(
+                "--policy.image_feature_norm=batch standardises over the batch and needs at least 2 images a batch "
+                "in training: raise --batch_size, or use --policy.image_feature_norm=none"
+            )
         return self.feature_norm(features)
 
 

@@ -542,6 +542,11 @@ def test_batch_feature_norm_gives_keypoints_that_barely_move_unit_spread():
             spreads[norm] = encoder(scenes(torch.Generator().manual_seed(1))).std(0)
     assert spreads["none"].median() < 0.01, spreads["none"]  # the keypoints hardly move from scene to scene
     assert spreads["batch"].median() == pytest.approx(1.0, abs=0.2)
+    encoder.train()
+    with pytest.raises(ValueError, match="--batch_size"):  # one image has no spread to standardise
+        encoder(scenes(torch.Generator().manual_seed(2))[:1])
+    encoder.eval()
+    assert encoder(scenes(torch.Generator().manual_seed(2))[:1]).shape == (1, encoder.feature_dim)  # acting: one is fine
 
 
 def test_batch_feature_norm_statistics_act_and_round_trip(tmp_path):
