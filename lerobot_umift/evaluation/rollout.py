@@ -4,7 +4,9 @@ The policy sees exactly what ``lerobot-eval`` gives it (the dataset layout, via
 :func:`lerobot_umift.deploy.observation.policy_inputs`); each step the fused external contact
 force at the TCP and the grasp force are logged, for the report's force plots, and each episode's
 outcome is kept: success, a safety stop (with the limit that tripped), the task's own failure, or
-the step limit. ``umift rollout`` prints them episode by episode.
+the step limit, with the task's line on how far the episode got (:meth:`Task.progress`: how close the
+bulb came to the socket, where the slice met the spike, the ink left). ``umift rollout`` prints them
+episode by episode.
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ class ForceTrace:
     outcome: str = ""  # see :func:`episode_outcome`; empty in a trace saved before outcomes were kept
     detail: str = ""  # the safety event's description for a safety stop
     seed: int | None = None
+    progress: str = ""  # the task's one line on how far the episode got (Task.progress; not saved)
     step_log: list[dict[str, float]] = field(default_factory=list)  # with log_steps: evaluation.step_log rows (not saved)
     plans: list[Plan] = field(default_factory=list)  # with keep_plans: every re-plan of the episode (not saved)
 
@@ -145,7 +148,7 @@ def rollout_episodes(
             torch.manual_seed(seed)
             observation, info = env.reset(seed=seed)
             policy.reset()
-            times, contact, grasp, rows, plans = [], [], [], [], []
+            times, contact, grasp, rows, plans, infos = [], [], [], [], [], []
             steps, ended = 0, False
             for steps in range(1, limit + 1):
                 inputs = policy_inputs(observation["agent_pos"], observation["pixels"]["rgb"], observation["depth"] / 1000.0,
@@ -159,6 +162,7 @@ def rollout_episodes(
                 if keep_plans and planned is not None and (not plans or planned is not plans[-1].observation):
                     plans.append(Plan(steps, planned, executed.copy()))
                 observation, _, terminated, truncated, info = env.step(executed)
+                infos.append(info)
                 state = observation["agent_pos"]
                 contact_force, grasp_force = fused_forces(state, geometry)
                 times.append(env.sim.time_s)
@@ -171,8 +175,8 @@ def rollout_episodes(
                     break
             outcome = episode_outcome(info, ended)
             yield ForceTrace(np.asarray(times), np.asarray(contact), np.asarray(grasp), bool(info.get("is_success", False)),
-                             steps, outcome, str(info.get("safety_event") or "") if outcome == SAFETY_STOP else "", seed, rows,
-                             plans)
+                             steps, outcome, str(info.get("safety_event") or "") if outcome == SAFETY_STOP else "", seed,
+                             env.task_impl.progress(infos), rows, plans)
     finally:
         env.close()
 
@@ -245,8 +249,8 @@ def run(args: argparse.Namespace) -> int:
         traces.append(trace)
         if args.steps_out is not None:
             write_step_log(trace.step_log, Path(args.steps_out) / f"steps_seed{trace.seed}.csv")
-        print(f"seed {trace.seed}: {trace.outcome} after {trace.steps} steps" + (f" ({trace.detail})" if trace.detail else ""),
-              flush=True)
+        print(f"seed {trace.seed}: {trace.outcome} after {trace.steps} steps" + (f" ({trace.detail})" if trace.detail else "")
+              + (f"; {trace.progress}" if trace.progress else ""), flush=True)
         if args.forces_out is not None and len(traces) == 1:
             trace.save(Path(args.forces_out) / "forces.npz")
     print(outcome_summary(traces))

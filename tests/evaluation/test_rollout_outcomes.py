@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from lerobot_umift.evaluation.rollout import (
@@ -42,8 +44,13 @@ def test_cli_rolls_each_seed_and_writes_the_first_force_trace(tmp_path, hf_home,
     assert main(args) == 0
     printed = capsys.readouterr().out.splitlines()
     printed = printed[next(i for i, line in enumerate(printed) if line.startswith("seed ")):]  # after LeRobot's loading message
-    # Two policy steps cannot wipe the board: both episodes run out of steps, each on its own seed.
-    assert printed[:3] == ["seed 7: step_limit after 2 steps", "seed 8: step_limit after 2 steps", "0/2 success; step_limit 2"]
+    # Two policy steps cannot wipe the board: both episodes run out of steps, each on its own seed, with the
+    # task's line on how far each got (all the ink left, no wipe yet).
+    progress = r"; ([\d.]+) cm\^2 of ink left after 0 wipes \(success: under 1 within 5\); pressed at most [\d.]+ N"
+    for seed, line in zip((7, 8), printed[:2], strict=True):
+        match = re.fullmatch(rf"seed {seed}: step_limit after 2 steps{progress}", line)
+        assert match and float(match[1]) > 1.0, line
+    assert printed[2] == "0/2 success; step_limit 2"
     trace = ForceTrace.load(out / "forces.npz")
     assert trace.steps == 2 and trace.outcome == "step_limit" and trace.seed == 7 and len(trace.time_s) == 2
     assert trace.time_s[1] > trace.time_s[0]

@@ -1,7 +1,9 @@
-"""BulbInsertion-v0: gym contract, bayonet mechanics (lights only when seated), spring threshold per scenario, safety, determinism."""
+"""BulbInsertion-v0: gym contract, bayonet mechanics (lights only when seated), spring threshold per scenario, safety,
+determinism, the rollout's progress line."""
 
 from __future__ import annotations
 
+import re
 import warnings
 
 import numpy as np
@@ -22,10 +24,21 @@ def bulb_env():
     env.close()
 
 
-def run_expert(env, seed: int, max_steps: int | None = None, **config):
+def run_expert(env, seed: int, max_steps: int | None = None, infos: list | None = None, **config):
     expert = BulbExpert(BulbExpertConfig(**config) if config else None, seed=seed)
-    info = run_episode(env, expert, seed=seed, max_steps=max_steps)
+    info = run_episode(env, expert, seed=seed, max_steps=max_steps, infos=infos)
     return info, expert
+
+
+PROGRESS = re.compile(r"closest ([\d.]+) mm off the socket's axis; within the bore's 1\.5 mm (\d+) steps, (\d+) with the pins "
+                      r"at a slot; plunger pushed ([\d.]+) of the 3\.5 mm the pins need")
+
+
+def progress_figures(infos: list) -> tuple[float, int, int, float]:
+    """The numbers of the bulb's progress line: closest offset (mm), steps in the bore, of them at a slot, push (mm)."""
+    match = PROGRESS.fullmatch(BulbInsertionTask.progress(infos))
+    assert match, BulbInsertionTask.progress(infos)
+    return float(match[1]), int(match[2]), int(match[3]), float(match[4])
 
 
 @pytest.mark.parametrize("scenario", BulbInsertionTask.scenarios)
@@ -59,25 +72,26 @@ def test_expert_seats_the_bulb_and_it_lights_in_info_and_render():
     env.close()
 
 
-def _bulb_path(env, seed: int, **config) -> tuple[dict, np.ndarray, np.ndarray]:
-    """One expert episode: its final info, and per step the bulb axis's sideways offset from the socket and its height."""
+def _bulb_path(env, seed: int, **config) -> tuple[list[dict], np.ndarray, np.ndarray]:
+    """One expert episode: each step's info, the bulb axis's sideways offset from the socket and its height."""
     expert = BulbExpert(BulbExpertConfig(**config), seed=seed)
     env.reset(seed=seed)
     expert.reset(env)
-    offsets, heights = [], []
+    infos, heights = [], []
     for _ in range(env.task_impl.max_episode_steps):
         _, _, terminated, truncated, info = env.step(expert.act())
-        offsets.append(info["bulb_axis_offset_m"])
+        infos.append(info)
         heights.append(env.privileged_state()["world_T_bulb"][2, 3])
         if terminated or truncated:
             break
-    return info, np.array(offsets), np.array(heights)
+    return infos, np.array([info["bulb_axis_offset_m"] for info in infos]), np.array(heights)
 
 
 def test_align_first_lines_the_bulb_up_before_it_comes_down(bulb_env):
-    direct_info, direct_offsets, _ = _bulb_path(bulb_env, seed=3)
-    info, offsets, heights = _bulb_path(bulb_env, seed=3, align_first=True)
-    assert direct_info["is_success"] and info["is_success"]
+    direct_infos, direct_offsets, _ = _bulb_path(bulb_env, seed=3)
+    infos, offsets, heights = _bulb_path(bulb_env, seed=3, align_first=True)
+    info = infos[-1]
+    assert direct_infos[-1]["is_success"] and info["is_success"]
     assert offsets[0] > 0.01  # it starts well beside the socket
     lined_up = int(np.argmax(offsets < 0.002))
     # sideways only: the bulb keeps its height (within 3 mm) until it is over the socket, then comes down
@@ -85,6 +99,11 @@ def test_align_first_lines_the_bulb_up_before_it_comes_down(bulb_env):
     assert heights[lined_up] - heights[-1] > 0.02
     # at 0.02 m/s instead of the carry's 0.1 m/s the sideways move takes more steps than the direct carry's
     assert lined_up > int(np.argmax(direct_offsets < 0.002)) + 5
+    # the progress line of a lit episode: in the bore, through the slots, the spring pushed past the clearing travel
+    closest_mm, in_bore, at_slot, pushed_mm = progress_figures(infos)
+    assert closest_mm == pytest.approx(offsets.min() * 1e3, abs=0.05) and closest_mm < 1.5
+    assert in_bore == int((offsets < 0.0015).sum()) and 0 < at_slot <= in_bore
+    assert pushed_mm >= CLEAR_COMPRESSION_M * 1e3
 
 
 def test_twisting_without_enough_push_stops_at_the_slot_walls(bulb_env):
@@ -96,9 +115,25 @@ def test_twisting_without_enough_push_stops_at_the_slot_walls(bulb_env):
 
 def test_pushing_misaligned_lands_on_the_collar_and_does_not_light(bulb_env):
     # turn far too slowly to find the slot while pressing with more than the seat force
-    info, expert = run_expert(bulb_env, seed=3, max_steps=60, search_force_n=22.0, search_speed_deg_s=1e-6)
+    infos = []
+    info, expert = run_expert(bulb_env, seed=3, max_steps=60, infos=infos, search_force_n=22.0, search_speed_deg_s=1e-6)
     assert expert.phase == "search" and not info["lit"]
     assert info["plunger_compression_m"] < 1e-4 and info["pin_depth_m"] < 0.0015  # pins on the collar top
+    # the progress line says so: over the bore, never with the pins at a slot, the plunger untouched
+    _, in_bore, at_slot, pushed_mm = progress_figures(infos)
+    assert in_bore > 0 and at_slot == 0 and pushed_mm == 0.0
+
+
+def test_progress_counts_the_steps_in_the_bore_with_the_pins_at_a_slot():
+    def info(offset_mm: float, pin_deg: float, pushed_mm: float = 0.0) -> dict:
+        return {"bulb_axis_offset_m": offset_mm / 1e3, "pin_angle_deg": pin_deg, "plunger_compression_m": pushed_mm / 1e3}
+
+    # centred with the pins 35 deg short, then turned through the slot 15 mm off, then centred at the slot and pushed
+    infos = [info(30, -35), info(0.8, -35), info(1.2, -30), info(15, 0), info(1.0, 3, 2.0), info(2.0, 3, 4.0)]
+    assert BulbInsertionTask.progress(infos) == ("closest 0.8 mm off the socket's axis; within the bore's 1.5 mm 3 steps, "
+                                                 "1 with the pins at a slot; plunger pushed 4.0 of the 3.5 mm the pins need")
+    assert progress_figures([info(1.0, 6.0)])[2] == 0  # 6 deg off: a 2 mm pin does not fit the 20 deg slot
+    assert BulbInsertionTask.progress([]) == ""
 
 
 @pytest.mark.parametrize(("scenario", "push_n", "lights"), [("normal", 17.5, True), ("stiffer_socket", 17.5, False), ("normal", 12.0, False)])

@@ -33,9 +33,9 @@ def skewer_env():
     env.close()
 
 
-def run_expert(env, seed: int, max_steps: int | None = None, **config):
+def run_expert(env, seed: int, max_steps: int | None = None, infos: list | None = None, **config):
     expert = SkewerExpert(SkewerExpertConfig(**config) if config else None, seed=seed)
-    return run_episode(env, expert, seed=seed, max_steps=max_steps)
+    return run_episode(env, expert, seed=seed, max_steps=max_steps, infos=infos)
 
 
 @pytest.mark.parametrize("scenario", SkewerZucchiniTask.scenarios)
@@ -81,11 +81,27 @@ def test_info_says_where_the_slice_is_against_the_spike(skewer_env):
     _, start = skewer_env.reset(seed=4)
     assert start["slice_bottom_above_tip_m"] == pytest.approx(START_HEIGHT_ABOVE_TIP_M, abs=0.001)
     assert 0.0 < start["slice_axis_offset_m"] < math.hypot(0.04, 0.04) + 0.006  # the start is drawn within 4 cm of the tip
-    end = run_expert(skewer_env, seed=4)
+    infos = []
+    end = run_expert(skewer_env, seed=4, infos=infos)
     assert end["is_success"]
     assert end["slice_axis_offset_m"] < 0.25 * SLICE_RADIUS_M  # the spike went through near the centre
     # past the tip, the bottom face is as far below it as the slice has slid down the spike
     assert end["slice_bottom_above_tip_m"] == pytest.approx(-end["penetration_m"], abs=0.001)
+    # the rollout's progress line: where the slice came down on the tip, how far the spike went in
+    down = next(info for info in infos if info["slice_bottom_above_tip_m"] <= 0.0)
+    assert SkewerZucchiniTask.progress(infos) == (f"down to the tip {down['slice_axis_offset_m'] * 1e3:.1f} mm off the spike's "
+                                                  f"axis; spike in {end['penetration_m'] * 1e3:.1f} mm")
+    assert down["slice_axis_offset_m"] < 0.25 * SLICE_RADIUS_M
+
+
+def test_progress_of_a_slice_that_never_came_down_to_the_tip():
+    def info(above_mm: float, offset_mm: float) -> dict:
+        return {"slice_bottom_above_tip_m": above_mm / 1e3, "slice_axis_offset_m": offset_mm / 1e3, "penetration_m": 0.0}
+
+    infos = [info(70, 30), info(12.5, 41), info(20, 22)]
+    assert SkewerZucchiniTask.progress(infos) == ("never down to the tip: lowest 12.5 mm above it, 41.0 mm off the spike's "
+                                                  "axis; spike in 0.0 mm")
+    assert SkewerZucchiniTask.progress([]) == ""
 
 
 def test_puncture_only_above_the_threshold_force():

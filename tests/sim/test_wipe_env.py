@@ -107,16 +107,22 @@ def test_erasing_shows_in_the_rendered_image():
     env.close()
 
 
-def run_expert(env, seed: int, max_steps: int | None = None, **expert_config):
+def run_expert(env, seed: int, max_steps: int | None = None, infos: list | None = None, **expert_config):
     expert = WipeExpert(WipeExpertConfig(**expert_config) if expert_config else None, seed=seed)
-    return run_episode(env, expert, seed=seed, max_steps=max_steps)
+    return run_episode(env, expert, seed=seed, max_steps=max_steps, infos=infos)
 
 
 def test_expert_wipes_the_board(wipe_env):
-    info = run_expert(wipe_env, seed=1)
+    infos = []
+    info = run_expert(wipe_env, seed=1, infos=infos)
     assert info["is_success"] and info["remaining_ink_cm2"] < 1.0 and info["wipe_count"] <= 5
     assert info["failure"] == "" and info["stiffness_clamped"] == 0
     assert info["terminated"]  # the env ended it on success, not the step limit
+    # the rollout's progress line: the ink and wipes at the end, the hardest press of the episode
+    hardest = max(step["press_force_n"] for step in infos)
+    assert hardest > ERASE_THRESHOLD_N  # it pressed hard enough to erase
+    assert WhiteboardWipeTask.progress(infos) == (f"{info['remaining_ink_cm2']:.1f} cm^2 of ink left after {info['wipe_count']} "
+                                                  f"wipes (success: under 1 within 5); pressed at most {hardest:.1f} N")
 
 
 def test_an_episode_cut_by_the_step_limit_is_named_as_umift_rollout_names_it(wipe_env):

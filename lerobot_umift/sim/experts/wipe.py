@@ -176,9 +176,12 @@ class WipeExpert(ScriptedExpert):
         return acp_action(self.reference, virtual, self.press_k, self.width_m, self.grasp_target_n)
 
 
-def run_episode(env, expert: ScriptedExpert, seed: int, frames: list | None = None, max_steps: int | None = None) -> dict:
+def run_episode(
+    env, expert: ScriptedExpert, seed: int, frames: list | None = None, max_steps: int | None = None, infos: list | None = None
+) -> dict:
     """Roll one expert episode (up to the env's limit or ``max_steps``); returns the final info plus ``steps`` and
-    ``terminated`` (the env ended it, rather than the step limit)."""
+    ``terminated`` (the env ended it, rather than the step limit). ``frames`` and ``infos``, when given, get
+    each step's render and ``info`` appended."""
     observation, info = env.reset(seed=seed)
     expert.reset(env, seed=seed)
     if frames is not None:
@@ -191,6 +194,8 @@ def run_episode(env, expert: ScriptedExpert, seed: int, frames: list | None = No
         observation, reward, terminated, truncated, info = env.step(expert.act(observation))
         if frames is not None:
             frames.append(env.render())
+        if infos is not None:
+            infos.append(info)
         if terminated or truncated:
             break
     return {**info, "steps": steps, "terminated": bool(terminated)}

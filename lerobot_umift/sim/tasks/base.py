@@ -12,6 +12,7 @@ available, and a scripted expert goes into ``lerobot_umift.sim.experts.EXPERTS``
 from __future__ import annotations
 
 import abc
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -95,6 +96,13 @@ class Task(abc.ABC):
 
     def before_render(self, renderer) -> None:
         """Upload changed textures to ``renderer`` (a :class:`CameraRenderer`)."""
+
+    @classmethod
+    def progress(cls, infos: Sequence[Mapping[str, Any]]) -> str:
+        """How far an episode got, in one line, from the ``info`` of each of its env steps (``""`` if the
+        task has nothing to say). ``umift rollout`` prints it after each episode's outcome: where a
+        policy fails, this is how close it came."""
+        return ""
 
 
 TASKS: dict[str, type[Task]] = {}

@@ -28,6 +28,7 @@ Safety: 50 N on the grasp axis (SPEC 4), 20 N on the other axes.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -66,6 +67,8 @@ PLUNGER_TRAVEL_M = 0.012
 # pins clear the collar underside once the base bottom is below -(collar + pin height + pin radius)
 CLEAR_DEPTH_M = COLLAR_HEIGHT_M + PIN_HEIGHT_M + PIN_RADIUS_M  # 11.5 mm below the collar top
 CLEAR_COMPRESSION_M = CLEAR_DEPTH_M + PLUNGER_TOP_M  # 3.5 mm of spring travel
+BORE_CLEARANCE_M = COLLAR_R_IN_M - BASE_RADIUS_M  # how far off the axis the base still goes into the bore
+PIN_FITS_SLOT_DEG = SLOT_HALF_DEG - math.degrees(PIN_HALF_WIDTH_M / COLLAR_R_IN_M)  # pin angle off a slot that goes down
 SEATED_DEPTH_M = COLLAR_HEIGHT_M - NOTCH_DEPTH_M + PIN_HEIGHT_M + PIN_RADIUS_M  # pins up in the notches: 9.5 mm
 MIN_SEATED_COMPRESSION_M = 0.0005
 SEATED_MIN_RISE_M = 0.0005  # how far a pin's top must be up in the recess to count as locked
@@ -422,6 +425,21 @@ class BulbInsertionTask(Task):
         elif self.handed_over and not grasped and self.sim.data.xpos[self.bulb_body][2] < self.table_top_z + 0.01:
             status.terminated, status.failure = True, "bulb_dropped"
         return status
+
+    @classmethod
+    def progress(cls, infos: Sequence[Mapping[str, Any]]) -> str:
+        """How close the bulb came to the bore's axis, how often it was there with the pins at a slot, how far
+        the plunger went: ``"closest 0.8 mm off the socket's axis; within the bore's 1.5 mm 12 steps, 0 with the
+        pins at a slot; plunger pushed 0.0 of the 3.5 mm the pins need"``."""
+        if not infos:
+            return ""
+        offsets = np.array([info["bulb_axis_offset_m"] for info in infos])
+        at_slot = np.array([abs(info["pin_angle_deg"]) < PIN_FITS_SLOT_DEG for info in infos])
+        centred = offsets < BORE_CLEARANCE_M
+        pushed = max(0.0, *(info["plunger_compression_m"] for info in infos))  # the free plunger reads -0.0
+        return (f"closest {offsets.min() * 1e3:.1f} mm off the socket's axis; within the bore's "
+                f"{BORE_CLEARANCE_M * 1e3:.1f} mm {int(centred.sum())} steps, {int((centred & at_slot).sum())} with the pins "
+                f"at a slot; plunger pushed {pushed * 1e3:.1f} of the {CLEAR_COMPRESSION_M * 1e3:.1f} mm the pins need")
 
     def privileged_state(self, sim) -> dict[str, Any]:
         """Bulb and socket poses, pin state, spring compression."""

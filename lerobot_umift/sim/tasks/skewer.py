@@ -29,6 +29,7 @@ Scenarios (the paper's four): ``normal`` (1 cm green slice, 15 N), ``yellow`` (a
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -389,6 +390,20 @@ class SkewerZucchiniTask(Task):
             status.reward = 1.0
         status.reward += 0.01 * progress
         return status
+
+    @classmethod
+    def progress(cls, infos: Sequence[Mapping[str, Any]]) -> str:
+        """Where the slice came down against the spike and how far the spike went in: ``"down to the tip 22.5 mm
+        off the spike's axis; spike in 0.0 mm"`` (or, if it never came down that far, how low and how far off)."""
+        if not infos:
+            return ""
+        pierced = f"spike in {max(info['penetration_m'] for info in infos) * 1e3:.1f} mm"
+        down = next((info for info in infos if info["slice_bottom_above_tip_m"] <= 0.0), None)
+        if down is not None:
+            return f"down to the tip {down['slice_axis_offset_m'] * 1e3:.1f} mm off the spike's axis; {pierced}"
+        lowest = min(infos, key=lambda info: info["slice_bottom_above_tip_m"])
+        return (f"never down to the tip: lowest {lowest['slice_bottom_above_tip_m'] * 1e3:.1f} mm above it, "
+                f"{lowest['slice_axis_offset_m'] * 1e3:.1f} mm off the spike's axis; {pierced}")
 
     def privileged_state(self, sim) -> dict[str, Any]:
         """Slice pose and size, spike tip, puncture state, grasp offset on the pads."""

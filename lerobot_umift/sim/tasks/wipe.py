@@ -21,6 +21,7 @@ Scenarios (the paper's five): ``normal`` (training range: table height +-1 cm, b
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -397,6 +398,17 @@ class WhiteboardWipeTask(Task):
             status.terminated = True
             status.failure = "eraser_fell_off_table"
         return status
+
+    @classmethod
+    def progress(cls, infos: Sequence[Mapping[str, Any]]) -> str:
+        """The ink left at the end and the wipes it took, the hardest press: ``"3.2 cm^2 of ink left after 4 wipes
+        (success: under 1 within 5); pressed at most 12.3 N"``."""
+        if not infos:
+            return ""
+        last = infos[-1]
+        return (f"{last['remaining_ink_cm2']:.1f} cm^2 of ink left after {int(last['wipe_count'])} wipes (success: under "
+                f"{SUCCESS_REMAINING_CM2:g} within {MAX_WIPES}); pressed at most "
+                f"{max(info['press_force_n'] for info in infos):.1f} N")
 
     def privileged_state(self, sim) -> dict[str, Any]:
         """Eraser pose and size, board height and centre, remaining ink bounds (world x/y)."""
