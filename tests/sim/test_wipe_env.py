@@ -121,7 +121,7 @@ def test_expert_wipes_the_board(wipe_env):
     # the rollout's progress line: the ink and wipes at the end, the hardest press of the episode
     hardest = max(step["press_force_n"] for step in infos)
     assert hardest > ERASE_THRESHOLD_N  # it pressed hard enough to erase
-    assert WhiteboardWipeTask.progress(infos) == (f"{info['remaining_ink_cm2']:.1f} cm^2 of ink left after {info['wipe_count']} "
+    assert WhiteboardWipeTask.progress(infos) == (f"{info['remaining_ink_cm2']:.2f} cm^2 of ink left after {info['wipe_count']} "
                                                   f"wipes (success: under 1 within 5); pressed at most {hardest:.1f} N")
 
 

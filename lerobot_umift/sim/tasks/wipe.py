@@ -401,12 +401,12 @@ class WhiteboardWipeTask(Task):
 
     @classmethod
     def progress(cls, infos: Sequence[Mapping[str, Any]]) -> str:
-        """The ink left at the end and the wipes it took, the hardest press: ``"3.2 cm^2 of ink left after 4 wipes
-        (success: under 1 within 5); pressed at most 12.3 N"``."""
+        """The ink left at the end and the wipes it took, the hardest press: ``"3.21 cm^2 of ink left after 4 wipes
+        (success: under 1 within 5); pressed at most 12.3 N"`` (two decimals: a success can leave 0.96)."""
         if not infos:
             return ""
         last = infos[-1]
-        return (f"{last['remaining_ink_cm2']:.1f} cm^2 of ink left after {int(last['wipe_count'])} wipes (success: under "
+        return (f"{last['remaining_ink_cm2']:.2f} cm^2 of ink left after {int(last['wipe_count'])} wipes (success: under "
                 f"{SUCCESS_REMAINING_CM2:g} within {MAX_WIPES}); pressed at most "
                 f"{max(info['press_force_n'] for info in infos):.1f} N")
 
