@@ -121,8 +121,9 @@ def test_expert_wipes_the_board(wipe_env):
     # the rollout's progress line: the ink and wipes at the end, the hardest press of the episode
     hardest = max(step["press_force_n"] for step in infos)
     assert hardest > ERASE_THRESHOLD_N  # it pressed hard enough to erase
-    assert WhiteboardWipeTask.progress(infos) == (f"{info['remaining_ink_cm2']:.2f} cm^2 of ink left after {info['wipe_count']} "
-                                                  f"wipes (success: under 1 within 5); pressed at most {hardest:.1f} N")
+    wipes = f"{info['wipe_count']} wipe" + ("" if info["wipe_count"] == 1 else "s")
+    assert WhiteboardWipeTask.progress(infos) == (f"{info['remaining_ink_cm2']:.2f} cm^2 of ink left after {wipes} "
+                                                  f"(success: under 1 within 5); pressed at most {hardest:.1f} N")
 
 
 def test_an_episode_cut_by_the_step_limit_is_named_as_umift_rollout_names_it(wipe_env):

@@ -406,7 +406,8 @@ class WhiteboardWipeTask(Task):
         if not infos:
             return ""
         last = infos[-1]
-        return (f"{last['remaining_ink_cm2']:.2f} cm^2 of ink left after {int(last['wipe_count'])} wipes (success: under "
+        wipes = int(last["wipe_count"])
+        return (f"{last['remaining_ink_cm2']:.2f} cm^2 of ink left after {wipes} wipe{'' if wipes == 1 else 's'} (success: under "
                 f"{SUCCESS_REMAINING_CM2:g} within {MAX_WIPES}); pressed at most "
                 f"{max(info['press_force_n'] for info in infos):.1f} N")
 
