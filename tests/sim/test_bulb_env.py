@@ -30,8 +30,8 @@ def run_expert(env, seed: int, max_steps: int | None = None, infos: list | None 
     return info, expert
 
 
-PROGRESS = re.compile(r"closest ([\d.]+) mm off the socket's axis; within the bore's 1\.5 mm (\d+) steps, (\d+) with the pins "
-                      r"at a slot; plunger pushed ([\d.]+) of the 3\.5 mm the pins need")
+PROGRESS = re.compile(r"closest ([\d.]+) mm off the socket's axis; within the bore's 1\.5 mm for (\d+) steps?, (\d+) of them "
+                      r"with the pins at a slot; plunger pushed ([\d.]+) of the 3\.5 mm the pins need")
 
 
 def progress_figures(infos: list) -> tuple[float, int, int, float]:
@@ -130,8 +130,8 @@ def test_progress_counts_the_steps_in_the_bore_with_the_pins_at_a_slot():
 
     # centred with the pins 35 deg short, then turned through the slot 15 mm off, then centred at the slot and pushed
     infos = [info(30, -35), info(0.8, -35), info(1.2, -30), info(15, 0), info(1.0, 3, 2.0), info(2.0, 3, 4.0)]
-    assert BulbInsertionTask.progress(infos) == ("closest 0.8 mm off the socket's axis; within the bore's 1.5 mm 3 steps, "
-                                                 "1 with the pins at a slot; plunger pushed 4.0 of the 3.5 mm the pins need")
+    assert BulbInsertionTask.progress(infos) == ("closest 0.8 mm off the socket's axis; within the bore's 1.5 mm for 3 steps, "
+                                                 "1 of them with the pins at a slot; plunger pushed 4.0 of the 3.5 mm the pins need")
     assert progress_figures([info(1.0, 6.0)])[2] == 0  # 6 deg off: a 2 mm pin does not fit the 20 deg slot
     assert BulbInsertionTask.progress([]) == ""
 

@@ -429,17 +429,19 @@ class BulbInsertionTask(Task):
     @classmethod
     def progress(cls, infos: Sequence[Mapping[str, Any]]) -> str:
         """How close the bulb came to the bore's axis, how often it was there with the pins at a slot, how far
-        the plunger went: ``"closest 0.8 mm off the socket's axis; within the bore's 1.5 mm 12 steps, 0 with the
-        pins at a slot; plunger pushed 0.0 of the 3.5 mm the pins need"``."""
+        the plunger went: ``"closest 0.8 mm off the socket's axis; within the bore's 1.5 mm for 12 steps, 0 of
+        them with the pins at a slot; plunger pushed 0.0 of the 3.5 mm the pins need"``."""
         if not infos:
             return ""
         offsets = np.array([info["bulb_axis_offset_m"] for info in infos])
         at_slot = np.array([abs(info["pin_angle_deg"]) < PIN_FITS_SLOT_DEG for info in infos])
         centred = offsets < BORE_CLEARANCE_M
+        steps = int(centred.sum())
         pushed = max(0.0, *(info["plunger_compression_m"] for info in infos))  # the free plunger reads -0.0
         return (f"closest {offsets.min() * 1e3:.1f} mm off the socket's axis; within the bore's "
-                f"{BORE_CLEARANCE_M * 1e3:.1f} mm {int(centred.sum())} steps, {int((centred & at_slot).sum())} with the pins "
-                f"at a slot; plunger pushed {pushed * 1e3:.1f} of the {CLEAR_COMPRESSION_M * 1e3:.1f} mm the pins need")
+                f"{BORE_CLEARANCE_M * 1e3:.1f} mm for {steps} step{'' if steps == 1 else 's'}, {int((centred & at_slot).sum())} "
+                f"of them with the pins at a slot; plunger pushed {pushed * 1e3:.1f} of the {CLEAR_COMPRESSION_M * 1e3:.1f} mm "
+                "the pins need")
 
     def privileged_state(self, sim) -> dict[str, Any]:
         """Bulb and socket poses, pin state, spring compression."""
