@@ -366,6 +366,12 @@ class BulbInsertionTask(Task):
         self.table_top_z += dz_m
         self.sim.forward()
 
+    def axis_offset_m(self) -> float:
+        """How far the bulb's base centre is off the bore's axis, sideways in the socket frame."""
+        socket = self.world_T_socket()
+        lateral = socket[:3, :3].T @ (self.world_T_bulb()[:3, 3] - socket[:3, 3])
+        return float(np.hypot(lateral[0], lateral[1]))
+
     def plunger_compression_m(self) -> float:
         """How far the bulb has pushed the plunger down."""
         return float(-self.sim.data.qpos[self.plunger_qpos])
@@ -377,9 +383,7 @@ class BulbInsertionTask(Task):
         # locked: the pin's top is up inside the recess, above the underside of the neighbouring segments
         top = COLLAR_HEIGHT_M - NOTCH_DEPTH_M + PIN_RADIUS_M  # pin axis depth when pressed against the notch ceiling
         raised = (pins[:, 1] <= COLLAR_HEIGHT_M + PIN_RADIUS_M - SEATED_MIN_RISE_M) & (pins[:, 1] >= top - 0.001)
-        socket = self.world_T_socket()
-        lateral = socket[:3, :3].T @ (self.world_T_bulb()[:3, 3] - socket[:3, 3])
-        centred = float(np.hypot(lateral[0], lateral[1])) < COLLAR_R_IN_M - BASE_RADIUS_M + 0.0005  # inside the bore
+        centred = self.axis_offset_m() < BORE_CLEARANCE_M + 0.0005  # inside the bore
         return bool(centred and in_notch.all() and raised.all() and self.plunger_compression_m() >= MIN_SEATED_COMPRESSION_M)
 
     def socket_rim_visible_fraction(self) -> float:
@@ -404,9 +408,8 @@ class BulbInsertionTask(Task):
         self.lit = self.is_lit()
         pins = self.pins_in_socket()
         grasped = bool(self.pad_forces_n.min() > 0.0)
-        bulb_in_socket = np.linalg.inv(self.world_T_socket()) @ self.world_T_bulb()
         info = {
-            "bulb_axis_offset_m": float(np.linalg.norm(bulb_in_socket[:2, 3])),  # base centre off the bore's axis
+            "bulb_axis_offset_m": self.axis_offset_m(),
             "socket_rim_visible_fraction": self.socket_rim_visible_fraction(),
             "lit": self.lit,
             "pin_angle_deg": float(np.mean(pins[:, 0])),
