@@ -105,6 +105,11 @@ class Task(abc.ABC):
         return ""
 
 
+def counted(count: int, noun: str) -> str:
+    """A count with its noun for a :meth:`Task.progress` line: ``"1 wipe"``, ``"4 wipes"``."""
+    return f"{count} {noun}" + ("" if count == 1 else "s")
+
+
 TASKS: dict[str, type[Task]] = {}
 
 

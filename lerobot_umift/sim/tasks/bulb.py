@@ -40,7 +40,7 @@ from lerobot_umift.geometry import make_transform, rotation_to_quaternion
 from lerobot_umift.geometry.se3 import rot_z
 from lerobot_umift.sim.robot_model import CAMERA_NAME
 from lerobot_umift.sim.scene import ModelFragment
-from lerobot_umift.sim.tasks.base import StartState, Task, TaskStatus, register_task
+from lerobot_umift.sim.tasks.base import StartState, Task, TaskStatus, counted, register_task
 from lerobot_umift.sim.visibility import ring_points, subtree_geoms, visible_fraction
 
 BULB_GRASP_AXIS_LIMIT_N = 50.0  # SPEC 4: lightbulb task
@@ -439,10 +439,9 @@ class BulbInsertionTask(Task):
         offsets = np.array([info["bulb_axis_offset_m"] for info in infos])
         at_slot = np.array([abs(info["pin_angle_deg"]) < PIN_FITS_SLOT_DEG for info in infos])
         centred = offsets < BORE_CLEARANCE_M
-        steps = int(centred.sum())
         pushed = max(0.0, *(info["plunger_compression_m"] for info in infos))  # the free plunger reads -0.0
         return (f"closest {offsets.min() * 1e3:.1f} mm off the socket's axis; within the bore's "
-                f"{BORE_CLEARANCE_M * 1e3:.1f} mm for {steps} step{'' if steps == 1 else 's'}, {int((centred & at_slot).sum())} "
+                f"{BORE_CLEARANCE_M * 1e3:.1f} mm for {counted(int(centred.sum()), 'step')}, {int((centred & at_slot).sum())} "
                 f"of them with the pins at a slot; plunger pushed {pushed * 1e3:.1f} of the {CLEAR_COMPRESSION_M * 1e3:.1f} mm "
                 "the pins need")
 

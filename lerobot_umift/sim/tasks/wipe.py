@@ -31,7 +31,7 @@ import numpy as np
 from lerobot_umift.geometry import make_transform
 from lerobot_umift.geometry.se3 import rot_z
 from lerobot_umift.sim.scene import ModelFragment
-from lerobot_umift.sim.tasks.base import StartState, Task, TaskStatus, register_task
+from lerobot_umift.sim.tasks.base import StartState, Task, TaskStatus, counted, register_task
 
 ERASE_THRESHOLD_N = 4.0  # felt-on-board normal force below which nothing is erased
 ERASE_MAX_TILT_DEG = 8.0  # the felt must lie flat to erase
@@ -406,8 +406,7 @@ class WhiteboardWipeTask(Task):
         if not infos:
             return ""
         last = infos[-1]
-        wipes = int(last["wipe_count"])
-        return (f"{last['remaining_ink_cm2']:.2f} cm^2 of ink left after {wipes} wipe{'' if wipes == 1 else 's'} (success: under "
+        return (f"{last['remaining_ink_cm2']:.2f} cm^2 of ink left after {counted(int(last['wipe_count']), 'wipe')} (success: under "
                 f"{SUCCESS_REMAINING_CM2:g} within {MAX_WIPES}); pressed at most "
                 f"{max(info['press_force_n'] for info in infos):.1f} N")
 
