@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from lerobot_umift.backends.point_mass import PointMassBackend
+from lerobot_umift.control.point_mass_backend import PointMassBackend
 from lerobot_umift.control.admittance import AdmittanceController
 from lerobot_umift.control.fingers import FingerGeometry, WrenchFusion
 from lerobot_umift.control.loop import ComplianceLoop

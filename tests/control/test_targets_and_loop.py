@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lerobot_umift.backends.interface import RobotBackend
-from lerobot_umift.backends.point_mass import PointMassBackend
+from lerobot_umift.control.point_mass_backend import PointMassBackend
 from lerobot_umift.control.loop import ComplianceLoop, ComplianceLoopConfig
 from lerobot_umift.control.plant import SpringWall
 from lerobot_umift.control.targets import InvalidActionError, action_to_targets, position_action_to_targets

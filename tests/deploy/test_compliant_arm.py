@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from lerobot_umift.backends.point_mass import PointMassBackend
+from lerobot_umift.control.point_mass_backend import PointMassBackend
 from lerobot_umift.control.plant import SpringWall
 from lerobot_umift.control.safety import SafetyThresholdExceeded
 from lerobot_umift.deploy.arm import CompliantArm, CompliantArmConfig, WorkspaceBox
