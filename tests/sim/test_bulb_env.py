@@ -12,7 +12,14 @@ from gymnasium.utils.env_checker import check_env
 
 from lerobot_umift.sim.env import UmiftEnv
 from lerobot_umift.sim.experts import BulbExpert, BulbExpertConfig, run_episode
-from lerobot_umift.sim.tasks.bulb import BULB_GRASP_AXIS_LIMIT_N, CLEAR_COMPRESSION_M, SCENARIO_GEOMETRY, BulbInsertionTask
+from lerobot_umift.sim.tasks.bulb import (
+    BULB_GRASP_AXIS_LIMIT_N,
+    CLEAR_COMPRESSION_M,
+    LOCK_DEG,
+    SCENARIO_GEOMETRY,
+    BulbInsertionTask,
+    pin_turn_deg,
+)
 
 TASK = "BulbInsertion-v0"
 
@@ -31,14 +38,22 @@ def run_expert(env, seed: int, max_steps: int | None = None, infos: list | None 
 
 
 PROGRESS = re.compile(r"closest ([\d.]+) mm off the socket's axis; within the bore's 1\.5 mm for (\d+) steps?, (\d+) of them "
-                      r"with the pins at a slot; plunger pushed ([\d.]+) of the 3\.5 mm the pins need")
+                      r"with the pins at a slot; (?:the pins at a slot for \d+ steps?, at best ([\d.]+) mm off the axis|the pins never "
+                      r"at a slot); turned ([+-]\d+) deg in all; plunger pushed ([\d.]+) of the 3\.5 mm the pins need")
 
 
 def progress_figures(infos: list) -> tuple[float, int, int, float]:
     """The numbers of the bulb's progress line: closest offset (mm), steps in the bore, of them at a slot, push (mm)."""
     match = PROGRESS.fullmatch(BulbInsertionTask.progress(infos))
     assert match, BulbInsertionTask.progress(infos)
-    return float(match[1]), int(match[2]), int(match[3]), float(match[4])
+    return float(match[1]), int(match[2]), int(match[3]), float(match[6])
+
+
+def slot_figures(infos: list) -> tuple[float | None, int]:
+    """The rest of the line: the closest offset while the pins were at a slot (mm; None: never there), the turn (deg)."""
+    match = PROGRESS.fullmatch(BulbInsertionTask.progress(infos))
+    assert match, BulbInsertionTask.progress(infos)
+    return (None if match[4] is None else float(match[4])), int(match[5])
 
 
 @pytest.mark.parametrize("scenario", BulbInsertionTask.scenarios)
@@ -104,6 +119,10 @@ def test_align_first_lines_the_bulb_up_before_it_comes_down(bulb_env):
     assert closest_mm == pytest.approx(offsets.min() * 1e3, abs=0.05) and closest_mm < 1.5
     assert in_bore == int((offsets < 0.0015).sum()) and 0 < at_slot <= in_bore
     assert pushed_mm >= CLEAR_COMPRESSION_M * 1e3
+    # at a slot within the bore, and turned from 5-50 deg before the slot to the lock's notch
+    best_at_slot_mm, turned = slot_figures(infos)
+    assert best_at_slot_mm < 1.5
+    assert turned == round(info["pin_angle_deg"] - infos[0]["pin_angle_deg"]) and turned > LOCK_DEG
 
 
 def test_twisting_without_enough_push_stops_at_the_slot_walls(bulb_env):
@@ -122,6 +141,7 @@ def test_pushing_misaligned_lands_on_the_collar_and_does_not_light(bulb_env):
     # the progress line says so: over the bore, never with the pins at a slot, the plunger untouched
     _, in_bore, at_slot, pushed_mm = progress_figures(infos)
     assert in_bore > 0 and at_slot == 0 and pushed_mm == 0.0
+    assert slot_figures(infos) == (None, 0)  # never at a slot, the pins not turned
 
 
 def test_progress_counts_the_steps_in_the_bore_with_the_pins_at_a_slot():
@@ -131,9 +151,21 @@ def test_progress_counts_the_steps_in_the_bore_with_the_pins_at_a_slot():
     # centred with the pins 35 deg short, then turned through the slot 15 mm off, then centred at the slot and pushed
     infos = [info(30, -35), info(0.8, -35), info(1.2, -30), info(15, 0), info(1.0, 3, 2.0), info(2.0, 3, 4.0)]
     assert BulbInsertionTask.progress(infos) == ("closest 0.8 mm off the socket's axis; within the bore's 1.5 mm for 3 steps, "
-                                                 "1 of them with the pins at a slot; plunger pushed 4.0 of the 3.5 mm the pins need")
+                                                 "1 of them with the pins at a slot; the pins at a slot for 3 steps, at best 1.0 mm "
+                                                 "off the axis; turned +38 deg in all; plunger pushed 4.0 of the 3.5 mm the pins need")
     assert progress_figures([info(1.0, 6.0)])[2] == 0  # 6 deg off: a 2 mm pin does not fit the 20 deg slot
+    assert slot_figures([info(1.0, 6.0)]) == (None, 0)
     assert BulbInsertionTask.progress([]) == ""
+
+
+def test_pin_turn_counts_through_the_wrap_at_90_deg():
+    # the angle from the nearest slot jumps from +90 to -90 as the pins pass midway between the two slots
+    assert pin_turn_deg([80.0, 89.0, -89.0, -80.0]) == pytest.approx(20.0)
+    assert pin_turn_deg([10.0, 0.0, -10.0]) == pytest.approx(-20.0)
+    assert pin_turn_deg([-85.0, 85.0]) == pytest.approx(-10.0)  # backwards across the wrap
+    # a full turn and a bit in +yaw, sampled every 30 deg
+    angles = [((a + 90.0) % 180.0) - 90.0 for a in np.arange(-40.0, 360.0, 30.0)]
+    assert pin_turn_deg(angles) == pytest.approx(390.0)
 
 
 @pytest.mark.parametrize(("scenario", "push_n", "lights"), [("normal", 17.5, True), ("stiffer_socket", 17.5, False), ("normal", 12.0, False)])

@@ -158,6 +158,13 @@ def wrap_deg(angle: float) -> float:
     return (angle + 180.0) % 360.0 - 180.0
 
 
+def pin_turn_deg(angles_deg: Sequence[float] | np.ndarray) -> float:
+    """Net turn (deg, + is +yaw) over a sequence of ``info["pin_angle_deg"]``, the pins' angle from the nearest
+    slot, which repeats every 180 deg (two pins, two slots): unwrapped with that period, last minus first."""
+    unwrapped = np.unwrap(np.asarray(angles_deg, dtype=float), period=180.0)
+    return float(unwrapped[-1] - unwrapped[0])
+
+
 @register_task
 class BulbInsertionTask(Task):
     """Insert the pre-grasped bayonet bulb into the socket until it lights (SPEC 7)."""
@@ -431,19 +438,24 @@ class BulbInsertionTask(Task):
 
     @classmethod
     def progress(cls, infos: Sequence[Mapping[str, Any]]) -> str:
-        """How close the bulb came to the bore's axis, how often it was there with the pins at a slot, how far
-        the plunger went: ``"closest 0.8 mm off the socket's axis; within the bore's 1.5 mm for 12 steps, 0 of
-        them with the pins at a slot; plunger pushed 0.0 of the 3.5 mm the pins need"``."""
+        """How close the bulb came to the bore's axis, how often it was there with the pins at a slot, how close it
+        came while the pins were at a slot, how far it turned them and how far the plunger went: ``"closest 1.3 mm
+        off the socket's axis; within the bore's 1.5 mm for 6 steps, 0 of them with the pins at a slot; the pins at a
+        slot for 15 steps, at best 3.3 mm off the axis; turned +130 deg in all; plunger pushed 0.0 of the 3.5 mm the
+        pins need"``."""
         if not infos:
             return ""
         offsets = np.array([info["bulb_axis_offset_m"] for info in infos])
-        at_slot = np.array([abs(info["pin_angle_deg"]) < PIN_FITS_SLOT_DEG for info in infos])
+        angles = np.array([info["pin_angle_deg"] for info in infos])
+        at_slot = np.abs(angles) < PIN_FITS_SLOT_DEG
         centred = offsets < BORE_CLEARANCE_M
         pushed = max(0.0, *(info["plunger_compression_m"] for info in infos))  # the free plunger reads -0.0
+        slot = (f"the pins at a slot for {counted(int(at_slot.sum()), 'step')}, at best {offsets[at_slot].min() * 1e3:.1f} mm "
+                "off the axis" if at_slot.any() else "the pins never at a slot")
         return (f"closest {offsets.min() * 1e3:.1f} mm off the socket's axis; within the bore's "
                 f"{BORE_CLEARANCE_M * 1e3:.1f} mm for {counted(int(centred.sum()), 'step')}, {int((centred & at_slot).sum())} "
-                f"of them with the pins at a slot; plunger pushed {pushed * 1e3:.1f} of the {CLEAR_COMPRESSION_M * 1e3:.1f} mm "
-                "the pins need")
+                f"of them with the pins at a slot; {slot}; turned {pin_turn_deg(angles):+.0f} deg in all; plunger pushed "
+                f"{pushed * 1e3:.1f} of the {CLEAR_COMPRESSION_M * 1e3:.1f} mm the pins need")
 
     def privileged_state(self, sim) -> dict[str, Any]:
         """Bulb and socket poses, pin state, spring compression."""
