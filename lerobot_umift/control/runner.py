@@ -17,6 +17,7 @@ import threading
 
 import numpy as np
 
+from lerobot_umift.background import BackgroundLoop
 from lerobot_umift.control.loop import ComplianceLoop, TickReport
 from lerobot_umift.control.rate import RateLimiter
 from lerobot_umift.control.safety import SafetyThresholdExceeded
@@ -48,8 +49,7 @@ class ControlRunner:
         self._pending: tuple[ControlTargets, int] | None = None
         self._ramp: tuple[np.ndarray, ControlTargets, int, int] | None = None
         self._latest: TickReport | None = None
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._thread_loop = BackgroundLoop(self._run, name="umift-control-500hz")
         self.error: BaseException | None = None
 
     def start(self) -> None:
@@ -57,9 +57,7 @@ class ControlRunner:
         self.loop.start()
         self.error = None
         if self.mode == "thread":
-            self._stop.clear()
-            self._thread = threading.Thread(target=self._run, name="umift-control-500hz", daemon=True)
-            self._thread.start()
+            self._thread_loop.start()
 
     def submit(self, targets: ControlTargets, ramp_s: float = 0.0) -> None:
         """New targets from the next tick on; raises if the loop has stopped on a safety event or error.
@@ -131,13 +129,13 @@ class ControlRunner:
 
     def _run(self) -> None:
         try:
-            while not self._stop.is_set():
+            while not self._thread_loop.stop_requested.is_set():
                 report = self._tick()
                 if self.rate is not None:
                     self.rate.wait()
                 if report.stopped:
                     # Keep holding (the loop commands hold every tick while stopped) but slow down.
-                    self._stop.wait(0.01)
+                    self._thread_loop.stop_requested.wait(0.01)
         except BaseException as error:  # noqa: BLE001 - reported to the caller, never swallowed
             logger.exception("control loop failed; holding the arm")
             self.error = error
@@ -148,8 +146,5 @@ class ControlRunner:
 
     def stop(self) -> None:
         """Stop the thread (if any) and hold the arm where it is."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._thread_loop.stop()
         self.loop.backend.hold()

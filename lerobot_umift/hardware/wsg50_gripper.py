@@ -12,6 +12,7 @@ import math
 import threading
 import time
 
+from lerobot_umift.background import BackgroundLoop
 from lerobot_umift.hardware.errors import WSG50Error
 from lerobot_umift.control.rate import RateLimiter
 from lerobot_umift.hardware.wsg50_client import GripperReading, WSG50Client
@@ -35,25 +36,19 @@ class WSG50Gripper:
         self._holding = False
         self._reading: GripperReading | None = None
         self._error: BaseException | None = None
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._loop = BackgroundLoop(self._run, name="wsg50-30hz")
         self.cycles = 0
 
     def start(self) -> None:
         """Take a first reading, then start the thread; idempotent."""
-        if self._thread is not None:
+        if self._loop.started:
             return
         self._reading = self.client.read(with_speed=False)
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="wsg50-30hz", daemon=True)
-        self._thread.start()
+        self._loop.start()
 
     def stop(self) -> None:
         """Stop the thread (the fingers are stopped by the caller through the client)."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._loop.stop()
 
     def set_velocity(self, opening_speed_mm_s: float) -> None:
         """Latest finger velocity command (positive opens); sent at the next 30 Hz cycle."""
@@ -87,7 +82,7 @@ class WSG50Gripper:
         if reading is None:
             raise WSG50Error("WSG50 has no reading yet: call start() after connecting")
         age = time.monotonic() - reading.time_s
-        if self._thread is not None and age > self.stale_after_s:
+        if self._loop.started and age > self.stale_after_s:
             raise WSG50Error(f"WSG50 reading is {age:.2f} s old (limit {self.stale_after_s} s): the gripper thread is stalled")
         return reading
 
@@ -99,7 +94,7 @@ class WSG50Gripper:
         limiter = RateLimiter(1.0 / self.rate_hz)
         sent_stop = False
         try:
-            while not self._stop.is_set():
+            while not self._loop.stop_requested.is_set():
                 limiter.wait()
                 reading = self.client.read(with_speed=False)
                 with self._lock:

@@ -9,11 +9,11 @@ events sent by the phone side. Same interface as :class:`ReplaySource`: start, s
 from __future__ import annotations
 
 import logging
-import threading
 import time
 
 import numpy as np
 
+from lerobot_umift.background import BackgroundLoop
 from lerobot_umift.recording.assembler import FrameAssembler
 
 logger = logging.getLogger(__name__)
@@ -56,8 +56,7 @@ class LiveSource:
             assembler.streams,
             width_from_rgb=width_from_rgb,
         )
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._pump_loop = BackgroundLoop(self._pump, name="umift-live-wrench")
         self.error: BaseException | None = None
         self.wrench_samples = 0
 
@@ -73,28 +72,23 @@ class LiveSource:
         except BaseException:
             self.receiver.stop()
             raise
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._pump, name="umift-live-wrench", daemon=True)
-        self._thread.start()
+        self._pump_loop.start()
 
     def stop(self) -> None:
         """Stop everything (safe to call twice)."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._pump_loop.stop()
         self.reader.stop()
         self.receiver.stop()
 
     @property
     def running(self) -> bool:
         """Whether the wrench pump is alive."""
-        return self._thread is not None and self._thread.is_alive()
+        return self._pump_loop.running
 
     def _pump(self) -> None:
         stream = self.assembler.streams["wrench"]
         try:
-            while not self._stop.is_set():
+            while not self._pump_loop.stop_requested.is_set():
                 samples = self.reader.read_new()
                 if len(samples):
                     wrenches = np.concatenate([samples.wrench_of("left"), samples.wrench_of("right")], axis=1).astype(np.float32)

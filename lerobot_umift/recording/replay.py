@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import threading
 import time
 
 import numpy as np
 
+from lerobot_umift.background import BackgroundLoop
 from lerobot_umift.recording.assembler import FrameAssembler
 from lerobot_umift.recording.session import RawSession
 
@@ -38,8 +38,7 @@ class ReplaySource:
         self._cursor = {name: 0 for name in self._streams}
         self._pass = 0
         self._started: float | None = None
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._feeder = BackgroundLoop(self._run, name="umift-replay")
         self.pushed = {name: 0 for name in self._streams}
         self.error: BaseException | None = None
 
@@ -57,21 +56,16 @@ class ReplaySource:
     def start(self) -> None:
         """Start feeding in the background."""
         self._started = time.monotonic()
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="umift-replay", daemon=True)
-        self._thread.start()
+        self._feeder.start()
 
     def stop(self) -> None:
         """Stop feeding and join the thread."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._feeder.stop()
 
     @property
     def running(self) -> bool:
         """Whether the feeding thread is alive."""
-        return self._thread is not None and self._thread.is_alive()
+        return self._feeder.running
 
     def push_until(self, clock_s: float) -> bool:
         """Push every sample with time <= ``clock_s``; returns False once a non-looping replay is exhausted."""
@@ -95,7 +89,7 @@ class ReplaySource:
 
     def _run(self) -> None:
         try:
-            while not self._stop.is_set():
+            while not self._feeder.stop_requested.is_set():
                 if not self.push_until(self.now()):
                     return
                 time.sleep(self.poll_s)

@@ -23,6 +23,7 @@ from typing import Self
 
 import numpy as np
 
+from lerobot_umift.background import BackgroundLoop
 from lerobot_umift.features import FINGERS
 from lerobot_umift.sensors.coinft.calibration import WRENCH_DIM, CoinFTCalibration, load_calibration
 from lerobot_umift.sensors.coinft.errors import (
@@ -236,8 +237,7 @@ class CoinFTReader:
         self._lock = threading.Lock()
         self._parser = FrameParser(self.framing)
         self._serial = None
-        self._thread: threading.Thread | None = None
-        self._stop = threading.Event()
+        self._read_loop = BackgroundLoop(self._run, name=f"coinft-{config.port}", join_timeout_s=1.0)
         self._error: CoinFTError | None = None
         self._cursor = 0
         self._tare: np.ndarray | None = None if config.tare_samples else np.zeros((sensors, CHANNELS_PER_SENSOR))
@@ -261,7 +261,7 @@ class CoinFTReader:
     @property
     def running(self) -> bool:
         """Whether the reader thread is alive."""
-        return self._thread is not None and self._thread.is_alive()
+        return self._read_loop.running
 
     def start(self) -> CoinFTReader:
         """Open the port, send ``s`` and start the reader thread; raises :class:`CoinFTPortError` at once."""
@@ -269,7 +269,6 @@ class CoinFTReader:
             return self
         self._serial = self._open_port(self.config.port)
         self._error = None
-        self._stop.clear()
         # Stale bytes from before we listened; some adapters cannot flush, which is harmless.
         with contextlib.suppress(Exception):
             self._serial.reset_input_buffer()
@@ -277,21 +276,18 @@ class CoinFTReader:
         self._expect_frames = True  # a device left streaming (send_start=False) must stream too
         if self.config.send_start:
             self.send_command(COMMAND_START)
-        self._thread = threading.Thread(target=self._run, name=f"coinft-{self.config.port}", daemon=True)
-        self._thread.start()
+        self._read_loop.start()
         return self
 
     def stop(self) -> None:
         """Send ``i``, stop the thread and close the port; safe to call twice or after a failure."""
-        self._stop.set()
+        self._read_loop.request_stop()
         if self._serial is not None and self.config.send_start and self._error is None:
             # The device may already be gone; stopping must not fail.
             with contextlib.suppress(Exception):
                 self._serial.write(COMMAND_IDLE.encode())
                 self._serial.flush()
-        if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join(timeout=1.0)
-        self._thread = None
+        self._read_loop.join()
         if self._serial is not None:
             with contextlib.suppress(Exception):
                 self._serial.close()
@@ -490,11 +486,11 @@ class CoinFTReader:
 
         port = self.config.port
         ser = self._serial
-        while not self._stop.is_set():
+        while not self._read_loop.stop_requested.is_set():
             try:
                 data = ser.read(max(1, ser.in_waiting))
             except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
-                if self._stop.is_set():
+                if self._read_loop.stop_requested.is_set():
                     return  # closed under us by stop(): not a failure
                 self._fail(
                     CoinFTDisconnectedError(
