@@ -42,6 +42,11 @@ class BackgroundLoop:
         """Whether the thread is alive."""
         return self._thread is not None and self._thread.is_alive()
 
+    @property
+    def is_current_thread(self) -> bool:
+        """Whether the caller runs inside this loop's thread (where it must not wait on the loop)."""
+        return self._thread is not None and self._thread is threading.current_thread()
+
     def start(self) -> None:
         """Clear the flag and start a fresh thread; raises if one is still running."""
         if self.running:
@@ -55,7 +60,7 @@ class BackgroundLoop:
         self.stop_requested.set()
 
     def join(self) -> None:
-        """Wait up to ``join_timeout_s`` for the thread and forget it (a no-op from the thread itself)."""
+        """Wait up to ``join_timeout_s`` for the thread (unless called from it) and forget it."""
         thread, self._thread = self._thread, None
         if thread is not None and thread is not threading.current_thread():
             thread.join(timeout=self.join_timeout_s)

@@ -72,8 +72,10 @@ def test_stop_before_start_and_twice_is_harmless():
 def test_a_loop_that_stops_itself_does_not_join_itself():
     done = threading.Event()
     holder: dict[str, BackgroundLoop] = {}
+    seen_inside: list[bool] = []
 
     def run() -> None:
+        seen_inside.append(holder["loop"].is_current_thread)
         holder["loop"].stop()  # a driver's failure path: stop from inside the thread
         done.set()
 
@@ -82,6 +84,8 @@ def test_a_loop_that_stops_itself_does_not_join_itself():
     assert done.wait(5.0)
     assert holder["loop"].stop_requested.is_set()
     assert not holder["loop"].started
+    assert seen_inside == [True]
+    assert not holder["loop"].is_current_thread  # asked from the test's thread
 
 
 def test_a_loop_that_returns_on_its_own_is_started_but_not_running():

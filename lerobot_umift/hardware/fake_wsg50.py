@@ -16,6 +16,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 
+from lerobot_umift.background import BackgroundLoop
 from lerobot_umift.hardware import wsg50_protocol as proto
 
 logger = logging.getLogger(__name__)
@@ -98,8 +99,7 @@ class FakeWSG50Server:
         self._listener.settimeout(0.05)
         self.port = self._listener.getsockname()[1]
         self._client: socket.socket | None = None
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._serve, name="fake-wsg50", daemon=True)
+        self._serving = BackgroundLoop(self._serve, name="fake-wsg50")
 
     @property
     def host(self) -> str:
@@ -108,14 +108,12 @@ class FakeWSG50Server:
 
     def start(self) -> FakeWSG50Server:
         """Start serving in a background thread."""
-        self._thread.start()
+        self._serving.start()
         return self
 
     def close(self) -> None:
         """Stop serving and close every socket."""
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=2.0)
+        self._serving.stop()
         self._listener.close()
 
     def __enter__(self) -> FakeWSG50Server:
@@ -139,7 +137,7 @@ class FakeWSG50Server:
     # ---- serving ---------------------------------------------------------------------------
 
     def _serve(self) -> None:
-        while not self._stop.is_set():
+        while not self._serving.stop_requested.is_set():
             try:
                 client, _ = self._listener.accept()
             except (TimeoutError, socket.timeout):
@@ -158,7 +156,7 @@ class FakeWSG50Server:
 
     def _session(self, client: socket.socket) -> None:
         reader = proto.PacketReader()
-        while not self._stop.is_set():
+        while not self._serving.stop_requested.is_set():
             try:
                 data = client.recv(4096)
                 if not data:

@@ -22,6 +22,7 @@ from typing import Self
 
 import numpy as np
 
+from lerobot_umift.background import BackgroundLoop
 from lerobot_umift.sensors.coinft.framing import CHANNELS_PER_SENSOR, Framing, encode_frame
 
 CountsFn = Callable[[int], np.ndarray]
@@ -91,9 +92,8 @@ class EmulatedCoinFT:
         self.overflow_frames = 0  # frames the host did not read fast enough for (pty full)
         self.hung_up = threading.Event()
         self._lock = threading.Lock()
-        self._stop = threading.Event()
         self._hangup_requested = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="coinft-emulator", daemon=True)
+        self._device = BackgroundLoop(self._run, name="coinft-emulator")
 
     def __enter__(self) -> Self:
         self.start()
@@ -104,7 +104,7 @@ class EmulatedCoinFT:
 
     def start(self) -> EmulatedCoinFT:
         """Start answering commands (and streaming, if asked)."""
-        self._thread.start()
+        self._device.start()
         return self
 
     def hang_up(self) -> None:
@@ -112,7 +112,7 @@ class EmulatedCoinFT:
         # The device thread closes the fd itself: closing it under its select() could let the
         # number be reused by another open file that the thread would then read from.
         self._hangup_requested.set()
-        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+        if self._device.running and not self._device.is_current_thread:
             self.hung_up.wait(timeout=1.0)
         else:
             self._close_master()
@@ -126,9 +126,7 @@ class EmulatedCoinFT:
 
     def close(self) -> None:
         """Stop the emulator and release both ends of the pty."""
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=2.0)
+        self._device.stop()
         self._close_master()
         if self._slave is not None:
             os.close(self._slave)
@@ -193,7 +191,7 @@ class EmulatedCoinFT:
     def _run(self) -> None:
         period = 1.0 / self.rate_hz
         next_frame = time.monotonic()
-        while not self._stop.is_set():
+        while not self._device.stop_requested.is_set():
             if self._hangup_requested.is_set():
                 self._close_master()
                 return
