@@ -154,7 +154,12 @@ class HandheldDevice:
         if self._source.error is not None:
             raise StreamDropout(f"the {self.settings.source} source failed: {self._source.error}")
         with self._lock:
-            frame = self.assembler.assemble(self.now())
+            clock_s = self.now()
+            try:
+                self._source.catch_up(clock_s)
+            except Exception as error:  # a sensor failure, reported as the dropout it is
+                raise StreamDropout(f"the {self.settings.source} source failed: {error}") from error
+            frame = self.assembler.assemble(clock_s)
             frame.rgb, frame.depth_m = resize_rgbd(frame.rgb, frame.depth_m, self.settings.image_height, self.settings.image_width)
             self.last_frame = frame
             return frame

@@ -3,12 +3,13 @@
 Everything lands on the laptop's wall clock (``time.time``): the CoinFT reader stamps each sample
 with its wall-clock anchor, the phone's timestamps are moved by ``phone_clock_offset_s``. Widths
 come from the ArUco finger tags in each RGB frame (with a calibration file) or from ``width``
-events sent by the phone side. Same interface as :class:`ReplaySource`: start, stop, now, error.
+events sent by the phone side. Same interface as :class:`ReplaySource`: start, stop, now, catch_up, error.
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 import time
 
 import numpy as np
@@ -56,6 +57,7 @@ class LiveSource:
             assembler.streams,
             width_from_rgb=width_from_rgb,
         )
+        self._drain_lock = threading.Lock()  # the pump thread and catch_up() both drain the reader
         self._pump_loop = BackgroundLoop(self._pump, name="umift-live-wrench")
         self.error: BaseException | None = None
         self.wrench_samples = 0
@@ -85,16 +87,29 @@ class LiveSource:
         """Whether the wrench pump is alive."""
         return self._pump_loop.running
 
+    def catch_up(self, clock_s: float) -> None:
+        """Move every wrench the CoinFT reader has already parsed into the stream, before a frame.
+
+        ``clock_s`` is unused: live samples are due when they arrive. A frame then finds the
+        wrench stream stale only when the sensor is silent, never because the pump thread was
+        not scheduled in time. The phone's streams arrive through the receiver's own thread.
+        """
+        del clock_s
+        self._drain()
+
+    def _drain(self) -> None:
+        with self._drain_lock:
+            samples = self.reader.read_new()
+            if len(samples):
+                wrenches = np.concatenate([samples.wrench_of("left"), samples.wrench_of("right")], axis=1).astype(np.float32)
+                valid = np.all(np.isfinite(wrenches), axis=1)  # NaN while the tare at rest is measured
+                self.assembler.streams["wrench"].extend(samples.t_wall_s[valid], wrenches[valid])
+                self.wrench_samples += int(valid.sum())
+
     def _pump(self) -> None:
-        stream = self.assembler.streams["wrench"]
         try:
             while not self._pump_loop.stop_requested.is_set():
-                samples = self.reader.read_new()
-                if len(samples):
-                    wrenches = np.concatenate([samples.wrench_of("left"), samples.wrench_of("right")], axis=1).astype(np.float32)
-                    valid = np.all(np.isfinite(wrenches), axis=1)  # NaN while the tare at rest is measured
-                    stream.extend(samples.t_wall_s[valid], wrenches[valid])
-                    self.wrench_samples += int(valid.sum())
-                time.sleep(self.poll_s)
+                self._drain()
+                self._pump_loop.stop_requested.wait(self.poll_s)
         except BaseException as error:  # the recorder reads it and ends the episode
             self.error = error

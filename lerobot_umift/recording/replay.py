@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
@@ -38,6 +39,7 @@ class ReplaySource:
         self._cursor = {name: 0 for name in self._streams}
         self._pass = 0
         self._started: float | None = None
+        self._push_lock = threading.Lock()  # the feeder thread and catch_up() both push
         self._feeder = BackgroundLoop(self._run, name="umift-replay")
         self.pushed = {name: 0 for name in self._streams}
         self.error: BaseException | None = None
@@ -69,29 +71,38 @@ class ReplaySource:
 
     def push_until(self, clock_s: float) -> bool:
         """Push every sample with time <= ``clock_s``; returns False once a non-looping replay is exhausted."""
-        exhausted = True
-        while True:
-            shift = self._pass * self.duration_s
-            for name, (times, values) in self._streams.items():
-                start = self._cursor[name]
-                stop = int(np.searchsorted(times, clock_s - shift, side="right"))
-                if stop > start:
-                    self.assembler.streams[name].extend(times[start:stop] + shift, values[start:stop])
-                    self.pushed[name] += stop - start
-                    self._cursor[name] = stop
-                if self._cursor[name] < len(times):
-                    exhausted = False
-            if not (self.loop and exhausted):
-                return not exhausted
-            self._pass += 1
-            self._cursor = {name: 0 for name in self._streams}
+        with self._push_lock:
             exhausted = True
+            while True:
+                shift = self._pass * self.duration_s
+                for name, (times, values) in self._streams.items():
+                    start = self._cursor[name]
+                    stop = int(np.searchsorted(times, clock_s - shift, side="right"))
+                    if stop > start:
+                        self.assembler.streams[name].extend(times[start:stop] + shift, values[start:stop])
+                        self.pushed[name] += stop - start
+                        self._cursor[name] = stop
+                    if self._cursor[name] < len(times):
+                        exhausted = False
+                if not (self.loop and exhausted):
+                    return not exhausted
+                self._pass += 1
+                self._cursor = {name: 0 for name in self._streams}
+                exhausted = True
+
+    def catch_up(self, clock_s: float) -> None:
+        """Push what is due by ``clock_s`` now, before a frame at ``clock_s`` is assembled.
+
+        The recorded samples all exist already, so a frame must never find a stream stale
+        only because the feeder thread was not scheduled in time (a loaded CPU).
+        """
+        self.push_until(clock_s)
 
     def _run(self) -> None:
         try:
             while not self._feeder.stop_requested.is_set():
                 if not self.push_until(self.now()):
                     return
-                time.sleep(self.poll_s)
+                self._feeder.stop_requested.wait(self.poll_s)
         except BaseException as error:  # reported to the reader of this source
             self.error = error

@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from lerobot_umift.recording.assembler import FrameAssembler
+from lerobot_umift.recording.assembler import FrameAssembler, StreamDropout
 from lerobot_umift.recording.replay import ReplaySource
 from lerobot_umift.recording.session import SessionError, read_session, write_session
 from lerobot_umift.recording.synthetic import synthetic_session
@@ -47,3 +47,26 @@ def test_replay_faster_than_real_time_delivers_every_sample(tmp_path):
     assert source.pushed["wrench"] == len(session.wrench_times_s)
     assert source.pushed["rgb"] == len(session.rgb_times_s)
     assert assembler.streams["wrench"].received == len(session.wrench_times_s)
+
+
+def test_a_frame_catches_the_replay_up_when_its_feeder_thread_lags(tmp_path):
+    """A loaded CPU can keep the feeder from running for longer than the 0.1 s wrench limit; the recorded
+    samples exist already, so catch_up() delivers them and the frame is not a dropout."""
+    session = synthetic_session(duration_s=2.0)
+    assembler = FrameAssembler()
+    source = ReplaySource(session, assembler, loop=False, poll_s=30.0)  # one push at start, then nothing for 30 s
+    source.start()
+    try:
+        time.sleep(0.25)
+        clock_s = source.now()
+        with pytest.raises(StreamDropout, match="wrench stream has been silent"):
+            assembler.assemble(clock_s)
+        source.catch_up(clock_s)
+        frame = assembler.assemble(clock_s)
+    finally:
+        source.stop()
+    assert not source.running  # the feeder waits on the stop flag, not out its 30 s poll
+    due = session.wrench_times_s <= clock_s
+    assert source.pushed["wrench"] == due.sum()
+    assert assembler.streams["wrench"].last_time_s == session.wrench_times_s[due][-1]
+    assert frame.time_s == clock_s

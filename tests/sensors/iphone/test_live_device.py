@@ -196,3 +196,39 @@ def test_lerobot_record_with_the_live_source(tmp_path, hf_home):
     # least 0.1 s apart and all fall inside the 1 s episode, so frames 1.. hold 36 x (frames - 1) to 360 samples
     # (15 % for the arrival stamps' jitter).
     assert 0.85 * 36 * (frames - 1) <= counts[1:].sum() <= 1.15 * 360
+
+
+@pytest.mark.timeout(60)
+def test_catch_up_drains_the_coinft_reader_when_the_pump_thread_lags():
+    """The wrench pump may not be scheduled for longer than a frame's 0.1 s limit on a loaded CPU; capture()
+    first moves every wrench the reader has parsed into the stream, so only a silent sensor is a dropout."""
+    from lerobot_umift.recording.assembler import FrameAssembler
+    from lerobot_umift.recording.live import LiveSource
+
+    if not SHARED_ONNX.is_file():
+        pytest.skip(f"public CoinFT calibration not found at {SHARED_ONNX}")
+    assembler = FrameAssembler()
+    stream = assembler.streams["wrench"]
+    with EmulatedCoinFT() as coinft:
+        settings = HandheldSourceSettings(
+            source="live", coinft_port=coinft.port, left_calibration=str(SHARED_ONNX), right_calibration=str(SHARED_ONNX),
+            phone_port=free_port(), coinft_frame_timeout_s=LOADED_MACHINE_SILENCE_S,
+        )
+        source = LiveSource(settings, assembler, poll_s=30.0)  # the pump drains once at start, then waits 30 s
+        source.start()
+        try:
+            deadline = time.monotonic() + 30.0
+            while stream.received == 0 and time.monotonic() < deadline:  # the tare at rest comes first
+                time.sleep(0.05)
+                source.catch_up(time.time())
+            assert stream.received > 0, "no tared wrench within 30 s"
+            received, newest = stream.received, stream.last_time_s
+            time.sleep(0.3)
+            assert stream.received == received  # nothing moved them while the pump waited
+            source.catch_up(time.time())
+        finally:
+            source.stop()
+    assert not source.running
+    assert stream.received - received >= 50  # about 108 at 360 Hz in 0.3 s
+    assert stream.last_time_s > newest
+    assert source.wrench_samples == stream.received
