@@ -57,8 +57,9 @@ def test_a_frame_catches_the_replay_up_when_its_feeder_thread_lags(tmp_path):
     source = ReplaySource(session, assembler, loop=False, poll_s=30.0)  # one push at start, then nothing for 30 s
     source.start()
     try:
-        time.sleep(0.25)
+        time.sleep(0.35)
         clock_s = source.now()
+        source.catch_up(clock_s - 0.2)  # where a feeder 0.2 s late would have left the streams
         with pytest.raises(StreamDropout, match="wrench stream has been silent"):
             assembler.assemble(clock_s)
         source.catch_up(clock_s)

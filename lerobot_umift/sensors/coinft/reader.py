@@ -40,6 +40,17 @@ DEFAULT_FRAME_TIMEOUT_S = 0.4
 COMMAND_START = "s"
 COMMAND_IDLE = "i"
 COMMAND_TARE = "t"
+MIN_STAMP_STEP_S = 1e-5
+"""The least gap between two stamps: a late burst's back-spread stamps are pushed past the previous
+sample by this much each. The per-finger CSV keeps microseconds, so a step under 1 us could print
+two samples at one time; 10 us stays ordered there and is 0.4 % of the 360 Hz period."""
+
+
+def arrival_stamps(now_s: float, count: int, period_s: float, last_stamp_s: float) -> np.ndarray:
+    """Stamps for ``count`` frames read at ``now_s``: spread back one period apart from ``now_s``,
+    each at least :data:`MIN_STAMP_STEP_S` after the one before (and after ``last_stamp_s``)."""
+    stamps = now_s - period_s * np.arange(count - 1, -1, -1)
+    return np.maximum(stamps, last_stamp_s + MIN_STAMP_STEP_S * np.arange(1, count + 1))
 
 
 @dataclass
@@ -522,9 +533,7 @@ class CoinFTReader:
 
     def _ingest(self, raw: np.ndarray, now: float) -> None:
         n = len(raw)
-        period = 1.0 / self.config.sample_rate_hz
-        t = now - period * np.arange(n - 1, -1, -1)
-        t = np.maximum(t, self._last_stamp + 1e-6 * np.arange(1, n + 1))  # stamps strictly increase
+        t = arrival_stamps(now, n, 1.0 / self.config.sample_rate_hz, self._last_stamp)
         self._last_stamp = float(t[-1])
         self._last_frame_t = now
         raw_f = raw.astype(np.float64)

@@ -279,3 +279,37 @@ def test_ring_overrun_is_reported_and_read_new_never_repeats(make_device):
 def test_bad_config_names_the_field(field, value, match):
     with pytest.raises(ValueError, match=match):
         CoinFTReaderConfig(port="/dev/ttyACM0", **{field: value})
+
+
+def test_a_late_burst_keeps_its_stamps_ordered_in_the_per_finger_csv(tmp_path):
+    """A reader starved by a busy CPU reads a burst of frames at once; their back-spread stamps are pushed past
+    the previous sample, and they must stay strictly increasing once written at the CSV's microseconds
+    (a 1 us step printed two samples at one time: once in CI)."""
+    from lerobot_umift.sensors.coinft.reader import MIN_STAMP_STEP_S, arrival_stamps
+    from lerobot_umift.sensors.coinft.recording import FingerCsvWriter, read_finger_csv
+
+    rng = np.random.default_rng(0)
+    writer = FingerCsvWriter(tmp_path / "coinft_left.csv")
+    last, wall_anchor, mono_anchor = 500.0, 1_797_855_370.0 + rng.random(), 400.0
+    written = []
+    for _ in range(200):
+        count = int(rng.integers(1, 120))
+        now = last + rng.uniform(0.0, 0.01)  # up to 120 frames read within 10 ms of the previous read
+        stamps = arrival_stamps(now, count, 1 / 360, last)
+        assert np.all(np.diff(np.concatenate([[last], stamps])) >= MIN_STAMP_STEP_S * (1 - 1e-6))
+        assert stamps[-1] >= now  # the newest is never stamped before it was read
+        last = float(stamps[-1])
+        wall = wall_anchor + (stamps - mono_anchor)
+        writer.write(wall, np.zeros((count, 6)), np.zeros((count, 12)))
+        written.append(wall)
+    writer.close()
+    times = read_finger_csv(tmp_path / "coinft_left.csv")["timestamp"]
+    assert len(times) == sum(map(len, written))
+    assert np.all(np.diff(times) > 0)
+
+
+def test_frames_read_on_time_keep_their_arrival_spacing():
+    from lerobot_umift.sensors.coinft.reader import arrival_stamps
+
+    stamps = arrival_stamps(10.0, 4, 0.01, last_stamp_s=9.5)
+    np.testing.assert_allclose(stamps, [9.97, 9.98, 9.99, 10.0])
