@@ -21,6 +21,7 @@ Images compressed with imagecodecs' numcodecs (JPEG XL in the public pipeline) n
 
 from __future__ import annotations
 
+import logging
 import re
 from pathlib import Path
 
@@ -29,11 +30,36 @@ import numpy as np
 from lerobot_umift.geometry import pose7_to_matrix
 from lerobot_umift.recording.session import RawSession, SessionError
 
+logger = logging.getLogger(__name__)
+
 FLAT_ENDS = {"rgb": "episode_rgb0_len", "robot": "episode_robot0_len", "gripper": "episode_gripper0_len", "wrench": "episode_wrench0_len", "depth": "episode_depth0_len"}
 
 
 class ZarrSourceError(SessionError):
     """A replay buffer that cannot be converted; the message names the missing array and the fix."""
+
+
+def resample_right_finger(
+    left_times: np.ndarray, left: np.ndarray, right_times: np.ndarray, right: np.ndarray, where: str = "episode"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The right finger's wrenches at the left's times by nearest EARLIER sample (SPEC 3).
+
+    Left samples from before the right finger's first one have no right sample to pair with and
+    are left out (with a warning), never paired with a later one. Returns (times, left, right).
+    """
+    index = np.searchsorted(right_times, left_times, side="right") - 1
+    paired = index >= 0
+    if not paired.any():
+        raise ZarrSourceError(
+            f"{where}: the right finger's wrench stamps all come after the left's ({right_times[0]:.3f} s > "
+            f"{left_times[-1]:.3f} s): check that both wrench_time_stamps arrays are on one clock"
+        )
+    if not paired.all():
+        logger.warning(
+            "%s: %d left-finger samples before the right finger's first one (%.3f s) left out",
+            where, int((~paired).sum()), float(right_times[0]),
+        )
+    return left_times[paired], left[paired], right[index[paired]]
 
 
 def _register_image_codecs() -> None:
@@ -186,8 +212,7 @@ class ZarrReplayBuffer:
         # One wrench time line for both fingers: the right finger resampled at the left's times by
         # nearest-earlier sample, as everything else is aligned (SPEC 3).
         if not np.array_equal(left_times, right_times):
-            index = np.clip(np.searchsorted(right_times, left_times, side="right") - 1, 0, len(right_times) - 1)
-            right = right[index]
+            left_times, left, right = resample_right_finger(left_times, left, right_times, right, where)
         return RawSession(
             rgb_times_s=rgb_times,
             rgb=np.asarray(rgb, dtype=np.uint8),

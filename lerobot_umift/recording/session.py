@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_umift.sensors.coinft.errors import CoinFTError
 from lerobot_umift.sensors.coinft.recording import FingerCsvWriter, finger_csv_path, read_finger_csv
 
 SESSION_FORMAT = "umift-session"
@@ -52,6 +53,29 @@ class RawSession:
     counts_left: np.ndarray | None = None
     counts_right: np.ndarray | None = None
     phone_clock_offset_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        streams = (
+            ("rgb", self.rgb_times_s, self.rgb),
+            ("depth", self.depth_times_s, self.depth_m),
+            ("pose", self.pose_times_s, self.world_T_camera),
+            ("left wrench", self.wrench_times_s, self.wrench_left),
+            ("right wrench", self.wrench_times_s, self.wrench_right),
+            ("width", self.width_times_s, self.width_m),
+        )
+        for name, times, values in streams:
+            times = np.asarray(times)
+            if len(times) != len(values):
+                raise SessionError(
+                    f"the {name} stream has {len(values)} samples but {len(times)} time stamps: the session is "
+                    "truncated or its files are from different recordings; export it again"
+                )
+            if len(times) > 1 and np.any(np.diff(times) < 0):
+                first = int(np.argmax(np.diff(times) < 0))
+                raise SessionError(
+                    f"the {name} time stamps go back in time after sample {first} ({times[first]:.6f} -> "
+                    f"{times[first + 1]:.6f} s): streams are aligned by time, so they must be in recording order"
+                )
 
     @property
     def start_s(self) -> float:
@@ -118,9 +142,14 @@ def _require(path: Path, what: str) -> Path:
 def read_laptop_streams(root: str | Path) -> dict:
     """The laptop-side files of a session (both CoinFT CSVs, the optional width CSV) as RawSession fields."""
     root = Path(root)
-    left = read_finger_csv(_require(finger_csv_path(root, "left"), "left CoinFT samples"))
-    right = read_finger_csv(_require(finger_csv_path(root, "right"), "right CoinFT samples"))
-    if len(left["timestamp"]) != len(right["timestamp"]) or not np.allclose(left["timestamp"], right["timestamp"]):
+    try:
+        left = read_finger_csv(_require(finger_csv_path(root, "left"), "left CoinFT samples"))
+        right = read_finger_csv(_require(finger_csv_path(root, "right"), "right CoinFT samples"))
+    except CoinFTError as error:
+        raise SessionError(str(error)) from None
+    # One Teensy frame per row in both files: the same stamps, to the CSV's microsecond (epoch times
+    # are ~1.8e9 s, so a relative tolerance would let hours of difference through).
+    if len(left["timestamp"]) != len(right["timestamp"]) or not np.allclose(left["timestamp"], right["timestamp"], rtol=0.0, atol=1e-6):
         raise SessionError("coinft_left.csv and coinft_right.csv must hold the same timestamps (one Teensy frame per row)")
     width_times, width = np.zeros(0), np.zeros(0)
     if (root / "gripper_width.csv").exists():

@@ -138,6 +138,22 @@ def test_a_zarr_with_unsynchronised_finger_clocks_and_no_depth(tmp_path, hf_home
     assert float(dataset[0]["observation.images.depth"].max()) < 20  # an all-zero map (no return), in mm
 
 
+def test_the_right_finger_is_paired_by_nearest_earlier_sample_never_a_later_one(caplog):
+    from lerobot_umift.data.zarr_source import ZarrSourceError, resample_right_finger
+
+    left_times = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
+    right_times = np.array([1.5, 2.0, 2.5, 3.9])
+    left = np.arange(5.0)[:, None] * np.ones(6)
+    right = 10 + np.arange(4.0)[:, None] * np.ones(6)
+    times, kept_left, paired = resample_right_finger(left_times, left, right_times, right)
+    np.testing.assert_array_equal(times, [2.0, 3.0, 4.0])  # 0 s and 1 s come before the right's first sample
+    np.testing.assert_array_equal(kept_left[:, 0], [2.0, 3.0, 4.0])
+    np.testing.assert_array_equal(paired[:, 0], [11.0, 12.0, 13.0])  # 2.0 -> 2.0, 3.0 -> 2.5, 4.0 -> 3.9
+    assert "2 left-finger samples before the right finger's first one" in caplog.text
+    with pytest.raises(ZarrSourceError, match="on one clock"):
+        resample_right_finger(left_times, left, right_times + 10, right)
+
+
 def test_a_session_without_width_gets_it_from_the_aruco_tags(tmp_path, hf_home):
     session = synthetic_session(duration_s=1.6, image_size=(240, 320))
     intrinsics = CameraIntrinsics.from_fov(320, 240)

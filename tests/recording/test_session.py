@@ -35,6 +35,49 @@ def test_missing_stream_is_named(tmp_path, missing):
         read_session(tmp_path / "s")
 
 
+def test_finger_files_from_different_recordings_are_refused(tmp_path):
+    """Both CSVs hold one Teensy frame per row; epoch stamps 1 ms apart are another recording, not rounding."""
+    write_session(tmp_path / "s", synthetic_session(duration_s=0.5, start_s=1_797_855_370.0))
+    right = tmp_path / "s" / "coinft_right.csv"
+    lines = right.read_text().splitlines()
+    stamp = lines[5].split(",", 1)
+    lines[5] = f"{float(stamp[0]) + 0.001:.6f},{stamp[1]}"
+    right.write_text("\n".join(lines) + "\n")
+    with pytest.raises(SessionError, match="must hold the same timestamps"):
+        read_session(tmp_path / "s")
+
+
+def test_a_broken_finger_csv_is_a_session_error_naming_the_line(tmp_path):
+    write_session(tmp_path / "s", synthetic_session(duration_s=0.5))
+    left = tmp_path / "s" / "coinft_left.csv"
+    lines = left.read_text().splitlines()
+    lines[2] = "not,a,row"
+    left.write_text("\n".join(lines) + "\n")
+    with pytest.raises(SessionError, match="coinft_left.csv line 3"):
+        read_session(tmp_path / "s")
+
+
+def test_a_stream_with_more_samples_than_stamps_is_refused(tmp_path):
+    session = synthetic_session(duration_s=0.5)
+    write_session(tmp_path / "s", session)
+    poses = tmp_path / "s" / "phone" / "poses.json"
+    import json
+
+    table = json.loads(poses.read_text())
+    table["poseTimes"] = table["poseTimes"][:-3]
+    poses.write_text(json.dumps(table))
+    with pytest.raises(SessionError, match="pose stream has .* samples but .* time stamps"):
+        read_session(tmp_path / "s")
+
+
+def test_stamps_out_of_recording_order_are_refused():
+    session = synthetic_session(duration_s=0.5)
+    times = session.depth_times_s.copy()
+    times[[3, 4]] = times[[4, 3]]
+    with pytest.raises(SessionError, match="depth time stamps go back in time after sample 3"):
+        type(session)(**{**session.__dict__, "depth_times_s": times})
+
+
 def test_replay_faster_than_real_time_delivers_every_sample(tmp_path):
     session = synthetic_session(duration_s=1.0)
     assembler = FrameAssembler()

@@ -154,9 +154,10 @@ def run_stream(args: argparse.Namespace) -> int:
 
 def run_record(args: argparse.Namespace) -> int:
     """Record ``--duration`` seconds into ``--output``; a dropout keeps what was recorded and exits 1."""
-    from lerobot_umift.sensors.coinft.recording import record
+    from lerobot_umift.sensors.coinft.recording import record, refuse_earlier_recording
 
     try:
+        refuse_earlier_recording(args.output)  # before the tare, not after it
         reader = _make_reader(args)
     except (CoinFTError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -168,6 +169,9 @@ def run_record(args: argparse.Namespace) -> int:
     except CoinFTError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt as interrupt:
+        print(f"{interrupt or 'interrupted before the recording started'}", file=sys.stderr)
+        return 130
     finally:
         reader.stop()
     print(

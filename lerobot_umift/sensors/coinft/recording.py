@@ -7,13 +7,15 @@ the wrench is in N and N·m in the finger's sensor frame (empty when the finger 
 calibration) and ``C1..C12`` are the tared counts, i.e. the calibration's input, so a recording
 paired with a reference sensor is directly a calibration CSV. ``coinft_meta.json`` beside them
 holds the tare (raw = C + tare), the port, framing, calibration sources and drop counters.
-Rows are flushed as they are written: a dropout loses nothing already recorded.
+Rows are flushed as they are written: a dropout loses nothing already recorded, and a
+recording never writes over an earlier one's files.
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import logging
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -28,6 +30,8 @@ from lerobot_umift.sensors.coinft.training import COUNT_COLUMNS
 CSV_COLUMNS: tuple[str, ...] = ("timestamp",) + WRENCH_AXES + COUNT_COLUMNS
 META_NAME = "coinft_meta.json"
 
+logger = logging.getLogger(__name__)
+
 
 def finger_csv_path(directory: str | Path, finger: str) -> Path:
     """Where the CSV of ``finger`` lives in a recording folder."""
@@ -35,12 +39,20 @@ def finger_csv_path(directory: str | Path, finger: str) -> Path:
 
 
 class FingerCsvWriter:
-    """Appends samples of one finger to its CSV (header written on open, rows flushed per batch)."""
+    """Appends samples of one finger to its CSV (header written on open, rows flushed per batch).
 
-    def __init__(self, path: str | Path) -> None:
+    An existing file is refused (an earlier recording is never written over) unless ``overwrite``.
+    """
+
+    def __init__(self, path: str | Path, overwrite: bool = False) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._handle = self.path.open("w", newline="")
+        try:
+            self._handle = self.path.open("w" if overwrite else "x", newline="")
+        except FileExistsError:
+            raise CoinFTError(
+                f"{self.path} already exists: record into a new folder, or move the earlier recording away first"
+            ) from None
         self._writer = csv.writer(self._handle)
         self._writer.writerow(CSV_COLUMNS)
         self.rows = 0
@@ -58,17 +70,53 @@ class FingerCsvWriter:
         self._handle.close()
 
 
+def _parse_row(row: list[str]) -> list[float] | None:
+    """One CSV row as floats (an empty wrench cell is NaN), or None when it is short or not numeric."""
+    if len(row) < len(CSV_COLUMNS):
+        return None
+    try:
+        values = [float(v) if v != "" else np.nan for v in row[: len(CSV_COLUMNS)]]
+    except ValueError:
+        return None
+    return None if np.isnan(values[0]) else values  # every row has its time stamp
+
+
 def read_finger_csv(path: str | Path) -> dict[str, np.ndarray]:
-    """Read a per-finger CSV: ``timestamp`` (N,), ``wrench`` (N, 6) (NaN where empty), ``counts`` (N, 12)."""
+    """Read a per-finger CSV: ``timestamp`` (N,), ``wrench`` (N, 6) (NaN where empty), ``counts`` (N, 12).
+
+    A torn last row (the recorder stopped mid-write) is left out with a warning; a broken row
+    anywhere else is an error naming its line, since the rows after it cannot be trusted.
+    """
     path = Path(path)
     with path.open(newline="") as handle:
         reader = csv.reader(handle)
         header = next(reader, None)
         if header is None or [h.strip() for h in header[: len(CSV_COLUMNS)]] != list(CSV_COLUMNS):
             raise CoinFTError(f"{path} is not a CoinFT finger CSV: its header must be {', '.join(CSV_COLUMNS)}")
-        rows = [[float(v) if v != "" else np.nan for v in row[: len(CSV_COLUMNS)]] for row in reader if row]
+        lines = [(reader.line_num, row) for row in reader if row]
+    rows = []
+    for index, (line, row) in enumerate(lines):
+        values = _parse_row(row)
+        if values is not None:
+            rows.append(values)
+        elif index == len(lines) - 1:
+            logger.warning("%s line %d: torn last row left out (%d cells: %s)", path, line, len(row), ",".join(row)[:80])
+        else:
+            raise CoinFTError(
+                f"{path} line {line} is not a row of {len(CSV_COLUMNS)} numbers ({', '.join(CSV_COLUMNS[:2])} .. "
+                f"{CSV_COLUMNS[-1]}): repair or delete that line"
+            )
     data = np.asarray(rows, dtype=np.float64).reshape(-1, len(CSV_COLUMNS))
     return {"timestamp": data[:, 0], "wrench": data[:, 1:7], "counts": data[:, 7:]}
+
+
+def refuse_earlier_recording(directory: str | Path) -> None:
+    """Raise CoinFTError when ``directory`` already holds a recording's files (CSVs or meta)."""
+    directory = Path(directory)
+    found = sorted(directory.glob("coinft_*.csv")) + ([directory / META_NAME] if (directory / META_NAME).exists() else [])
+    if found:
+        names = ", ".join(path.name for path in found)
+        raise CoinFTError(f"{directory} already holds a recording ({names}): record into a new folder, or move those files away")
 
 
 @dataclass
@@ -90,15 +138,19 @@ def record(
     """Record ``duration_s`` seconds of a started, tared reader into ``directory`` (per-finger CSVs + meta).
 
     A reader failure ends the recording early; every row received until then is kept, and the
-    failure is reported in the summary (and the meta file) rather than raised.
+    failure is reported in the summary (and the meta file) rather than raised. Ctrl-C ends it
+    the same way (the meta file, with the tare, is still written) and is then raised again.
+    Files of an earlier recording in ``directory`` are refused, never written over.
     """
     directory = Path(directory)
+    refuse_earlier_recording(directory)
     directory.mkdir(parents=True, exist_ok=True)
     writers = {finger: FingerCsvWriter(finger_csv_path(directory, finger)) for finger in reader.fingers}
     reader.read_new()  # start from now: the tare window is not part of the recording
     started = time.monotonic()
     first_t = last_t = None
     error: str | None = None
+    interrupted = False
     total = 0
 
     def write(samples: CoinFTSamples) -> None:
@@ -121,6 +173,9 @@ def record(
         write(reader.read_new())
     except CoinFTError as exc:
         error = str(exc)
+    except KeyboardInterrupt:
+        interrupted = True
+        error = "interrupted (Ctrl-C)"
     finally:
         for writer in writers.values():
             writer.close()
@@ -149,4 +204,6 @@ def record(
         "summary": asdict(summary),
     }
     (directory / META_NAME).write_text(json.dumps(meta, indent=2))
+    if interrupted:
+        raise KeyboardInterrupt(f"recording interrupted: {total} samples per finger kept in {directory}")
     return summary

@@ -112,6 +112,20 @@ def test_record_keeps_rows_when_the_device_drops_out(make_device, tmp_path, caps
     assert json.loads((out_dir / "coinft_meta.json").read_text())["summary"]["error"]
 
 
+def test_record_refuses_a_folder_that_holds_a_recording_before_the_tare(make_device, tmp_path, capsys):
+    device = make_device()
+    out_dir = tmp_path / "rec"
+    args = ["coinft", "record", "--port", device.port, "--output", str(out_dir), "--duration", "0.3", "--tare-samples", "40"]
+    assert main(args) == 0
+    before = {path.name: path.read_bytes() for path in out_dir.iterdir()}
+    capsys.readouterr()
+    assert main(args) == 2
+    captured = capsys.readouterr()
+    assert "already holds a recording (coinft_left.csv, coinft_right.csv, coinft_meta.json)" in captured.err
+    assert "taring" not in captured.out  # refused before the user was asked to keep the fingers unloaded
+    assert {path.name: path.read_bytes() for path in out_dir.iterdir()} == before
+
+
 def test_bad_port_and_bad_calibration_give_one_line(tmp_path, capsys):
     assert main(["coinft", "stream", "--port", "/dev/no-such-coinft", "--duration", "0.1"]) == 1
     err = capsys.readouterr().err.strip()
