@@ -17,14 +17,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lerobot_umift.control.errors import ControlInputError
 from lerobot_umift.control.stiffness import check_stiffness_matrix
 
+__all__ = ["AdmittanceConfig", "AdmittanceController", "ControlInputError"]
 
 _IDENTITY3 = np.eye(3)
-
-
-class ControlInputError(ValueError):
-    """An input a controller refused; the controller keeps its previous command."""
 
 
 def _vector_field(values, name: str, length: int, positive: bool = True) -> np.ndarray:

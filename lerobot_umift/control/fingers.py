@@ -72,6 +72,17 @@ class FingerGeometry:
             raise ValueError(f"FingerGeometry.grasp_axis_index must be 0, 1 or 2 (a force axis), got {self.grasp_axis_index}")
         if self.compression_sign not in (-1.0, 1.0):
             raise ValueError(f"FingerGeometry.compression_sign must be +1 or -1, got {self.compression_sign}")
+        # The fingers face each other: their grasp axes point opposite ways in the TCP frame, so an
+        # object squeezed between them (equal and opposite forces) adds nothing to the TCP wrench.
+        left_axis = self.left.tcp_R_sensor[:, self.grasp_axis_index]
+        right_axis = self.right.tcp_R_sensor[:, self.grasp_axis_index]
+        if float(left_axis @ right_axis) > -0.99:
+            axis = "xyz"[self.grasp_axis_index]
+            raise ValueError(
+                f"FingerGeometry: the sensors' grasp axes ({axis}: left {np.round(left_axis, 3).tolist()}, right "
+                f"{np.round(right_axis, 3).tolist()} in the TCP frame) do not face each other, so a squeeze would "
+                "read as a push on the arm: fix grasp_axis_index or the mounts' tcp_R_sensor"
+            )
 
     @staticmethod
     def umift_mounts(pad_to_sensor_m: float = 0.0) -> tuple[SensorMount, SensorMount]:
@@ -86,10 +97,13 @@ class FingerGeometry:
 
         Left: ``Ry(-90 deg)`` at ``(0.166, -0.081, w/2)``; right: intrinsic ZY Euler (180, 90) deg at
         ``(0.166, 0.081, w/2)``. Unverified against the finger CAD; kept for data recorded with it.
+        In these frames both sensors' ``z`` axes point along the tool's ``-x``; it is their ``y`` axes
+        that face each other (left ``+y``, right ``-y``, each towards the object), so the grasp axis
+        is ``Fy`` here, not ``Fz``.
         """
         left = SensorMount(rot_y(-np.pi / 2), np.array([0.166, -0.081, 0.0]), np.array([0.0, 0.0, 1.0]))
         right = SensorMount(rot_z(np.pi) @ rot_y(np.pi / 2), np.array([0.166, 0.081, 0.0]), np.array([0.0, 0.0, 1.0]))
-        return cls(left=left, right=right)
+        return cls(left=left, right=right, grasp_axis_index=1)
 
     def mount(self, finger: str) -> SensorMount:
         """The mount of ``finger`` ('left' or 'right')."""

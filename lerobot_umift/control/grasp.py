@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from lerobot_umift.control.errors import ControlInputError
+
 
 @dataclass(frozen=True)
 class GraspForceConfig:
@@ -58,8 +60,8 @@ class GraspForceController:
         values = (target_width_mm, width_mm, target_force_n, grasp_force_n)
         if not all(math.isfinite(v) for v in values):
             self.rejected_inputs += 1
-            raise ValueError(f"grasp controller inputs must be finite, got width*={target_width_mm}, width={width_mm}, "
-                             f"force*={target_force_n}, force={grasp_force_n}: holding the fingers (send velocity 0)")
+            raise ControlInputError(f"grasp controller inputs must be finite, got width*={target_width_mm}, width={width_mm}, "
+                                    f"force*={target_force_n}, force={grasp_force_n}: holding the fingers (velocity 0)")
         config = self.config
         target_width = min(max(target_width_mm, config.min_width_mm), config.max_width_mm)
         target_force = min(max(target_force_n, 0.0), config.max_grasp_force_n)

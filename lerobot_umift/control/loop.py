@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lerobot_umift.backends.interface import RobotBackend
-from lerobot_umift.control.admittance import AdmittanceConfig, AdmittanceController, ControlInputError
+from lerobot_umift.control.admittance import AdmittanceConfig, AdmittanceController
+from lerobot_umift.control.errors import ControlInputError
 from lerobot_umift.control.fingers import FingerGeometry, WrenchFusion
 from lerobot_umift.control.grasp import GraspForceConfig, GraspForceController
 from lerobot_umift.control.safety import SafetyConfig, SafetyEvent, SafetyMonitor
@@ -48,6 +49,12 @@ class ComplianceLoopConfig:
     def __post_init__(self) -> None:
         if not math.isfinite(self.stale_wrench_timeout_s) or self.stale_wrench_timeout_s <= 0:
             raise ValueError(f"ComplianceLoopConfig.stale_wrench_timeout_s must be positive, got {self.stale_wrench_timeout_s}")
+        if self.safety.grasp_axis_index != self.geometry.grasp_axis_index:
+            raise ValueError(
+                f"ComplianceLoopConfig: safety.grasp_axis_index ({self.safety.grasp_axis_index}) differs from "
+                f"geometry.grasp_axis_index ({self.geometry.grasp_axis_index}): the grasp-axis limit would land on "
+                "another axis; set both to the sensors' grasp axis"
+            )
 
     @property
     def grasp_period_ticks(self) -> int:
@@ -192,9 +199,13 @@ class ComplianceLoop:
         self.backend.command_tcp_pose(command)
 
         if self._tick_index % self.config.grasp_period_ticks == 0:
-            speed_mm_s = self.grasp.velocity_mm_s(
-                1000.0 * self.targets.gripper_width_m, 1000.0 * state.gripper_width_m, self.targets.grasp_force_n, self._grasp_force_n
-            )
+            try:
+                speed_mm_s = self.grasp.velocity_mm_s(
+                    1000.0 * self.targets.gripper_width_m, 1000.0 * state.gripper_width_m, self.targets.grasp_force_n, self._grasp_force_n
+                )
+            except ControlInputError as error:
+                logger.warning("grasp input refused: %s", error)
+                speed_mm_s = 0.0
             self.backend.command_gripper_velocity(speed_mm_s / 1000.0)
         self._tick_index += 1
         time_s = self.backend.wait_for_tick()

@@ -118,14 +118,28 @@ class ControlRunner:
         """Lockstep: run ``duration_s`` of ticks now; stops early on a safety event (then raises)."""
         if self.mode != "lockstep":
             raise RuntimeError("advance() is for lockstep mode; in thread mode the loop runs by itself")
+        self.raise_if_stopped()
         ticks = max(1, round(duration_s / self.loop.config.admittance.dt_s))
         report = None
-        for _ in range(ticks):
-            report = self._tick()
-            if report.stopped:
-                break
+        try:
+            for _ in range(ticks):
+                report = self._tick()
+                if report.stopped:
+                    break
+        except BaseException as error:  # noqa: BLE001 - held, then raised to the caller
+            self._fail(error)
+            raise
         self.raise_if_stopped()
         return report
+
+    def _fail(self, error: BaseException) -> None:
+        """An exception in the loop: remember it for the caller's next call and hold the arm."""
+        logger.error("control loop failed (%s); holding the arm", error)
+        self.error = error
+        try:
+            self.loop.backend.hold()
+        except Exception:  # the original error is what the caller needs
+            logger.exception("hold() failed after a control-loop error")
 
     def _run(self) -> None:
         try:
@@ -137,12 +151,8 @@ class ControlRunner:
                     # Keep holding (the loop commands hold every tick while stopped) but slow down.
                     self._thread_loop.stop_requested.wait(0.01)
         except BaseException as error:  # noqa: BLE001 - reported to the caller, never swallowed
-            logger.exception("control loop failed; holding the arm")
-            self.error = error
-            try:
-                self.loop.backend.hold()
-            except Exception:  # the original error is what the caller needs
-                logger.exception("hold() failed after a control-loop error")
+            logger.exception("control loop failed")
+            self._fail(error)
 
     def stop(self) -> None:
         """Stop the thread (if any) and hold the arm where it is."""

@@ -33,6 +33,9 @@ class SafetyConfig:
             value = getattr(self, name)
             if math.isnan(value) or value <= 0:
                 raise ValueError(f"SafetyConfig.{name} must be positive, got {value}")
+        for name in ("grasp_axis_limit_n", "other_force_limit_n"):  # the paper's limits: never switched off
+            if math.isinf(getattr(self, name)):
+                raise ValueError(f"SafetyConfig.{name} must be finite (SPEC 4: 25 N grasp axis, 20 N other axes), got inf")
         if self.grasp_axis_index not in (0, 1, 2):
             raise ValueError(f"SafetyConfig.grasp_axis_index must be 0, 1 or 2, got {self.grasp_axis_index}")
 
@@ -57,8 +60,9 @@ class SafetyEvent:
         """One line for logs and errors."""
         if self.axis.startswith("stale"):
             return f"{self.finger} CoinFT {self.axis}: sensor stream lost, motion stopped"
-        if math.isnan(self.value):
-            return f"{self.finger} CoinFT {self.axis} is NaN: sensor fault, motion stopped"
+        if not math.isfinite(self.value):
+            reading = "NaN" if math.isnan(self.value) else f"{self.value:+}"
+            return f"{self.finger} CoinFT {self.axis} is {reading}: sensor fault, motion stopped"
         unit = "N" if self.axis.startswith("f") else "N·m"
         return f"{self.finger} CoinFT {self.axis} = {self.value:+.2f} {unit} exceeds the {self.limit:g} {unit} safety limit: motion stopped"
 
@@ -81,20 +85,24 @@ class SafetyMonitor:
         self.tripped: SafetyEvent | None = None
 
     def check(self, wrench_left: np.ndarray, wrench_right: np.ndarray, time_s: float | None = None) -> SafetyEvent | None:
-        """Return the worst violation of this tick (largest ratio to its limit), or None; NaN counts as a violation."""
+        """Return the worst violation of this tick (largest ratio to its limit), or None.
+
+        A NaN or infinite component counts as a violation (a sensor fault), whatever its limit.
+        """
+        for finger, wrench in (("left", wrench_left), ("right", wrench_right)):
+            if np.shape(wrench) != (6,):
+                raise ValueError(f"{finger} wrench must have 6 values, got shape {np.shape(wrench)}")
         both = np.concatenate((wrench_left, wrench_right))
-        if both.shape == (12,) and (np.abs(both) <= self._limits_both).all():  # NaN compares False: slow path
+        if (np.abs(both) <= self._limits_both).all() and np.isfinite(both).all():  # NaN compares False: slow path
             return None
         worst: SafetyEvent | None = None
         worst_ratio = 1.0
         for finger, wrench in (("left", wrench_left), ("right", wrench_right)):
             values = np.asarray(wrench, dtype=float)
-            if values.shape != (6,):
-                raise ValueError(f"{finger} wrench must have 6 values, got shape {values.shape}")
             magnitude = np.abs(values)
-            if np.any(np.isnan(values)):
-                axis = int(np.flatnonzero(np.isnan(values))[0])
-                worst = SafetyEvent(finger, WRENCH_FIELDS[axis], math.nan, float(self._limits[axis]), time_s)
+            if not np.all(np.isfinite(values)):
+                axis = int(np.flatnonzero(~np.isfinite(values))[0])
+                worst = SafetyEvent(finger, WRENCH_FIELDS[axis], float(values[axis]), float(self._limits[axis]), time_s)
                 break
             ratios = magnitude / self._limits
             axis = int(np.argmax(ratios))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from lerobot.robots.config import RobotConfig
@@ -30,6 +31,8 @@ class UmiFtConfig(RobotConfig):
             and has no safe default; the phone streams to the receiver at phone_host:phone_port.
         grasp_axis_limit_n, other_force_limit_n: CoinFT safety thresholds (SPEC 4; the sim task's
             own limits apply when left at 0).
+        pad_to_sensor_m: ``backend=real``: how far each CoinFT's origin sits behind its finger pad,
+            along the grasp axis (measure it on the finger CAD; the simulator's fingers have 0).
     """
 
     backend: str = "sim"
@@ -53,6 +56,7 @@ class UmiFtConfig(RobotConfig):
     phone_token: str = ""
     grasp_axis_limit_n: float = 0.0
     other_force_limit_n: float = 0.0
+    pad_to_sensor_m: float = 0.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -66,5 +70,13 @@ class UmiFtConfig(RobotConfig):
             self.control_mode = "thread"  # a real arm cannot wait for the policy: the loop always runs
         if self.backend == "real" and not self.ur_host:
             raise ValueError("umi_ft backend=real needs --robot.ur_host=<UR5e IP address>")
+        for name in ("grasp_axis_limit_n", "other_force_limit_n"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0:
+                raise ValueError(f"umi_ft {name} must be 0 (the default limit) or a positive number of newtons, got {value}")
+        if not math.isfinite(self.pad_to_sensor_m) or not 0.0 <= self.pad_to_sensor_m < 0.05:
+            raise ValueError(f"umi_ft pad_to_sensor_m must be in [0, 0.05) m (sensor behind its pad), got {self.pad_to_sensor_m}")
+        if self.pad_to_sensor_m and self.backend != "real":
+            raise ValueError("umi_ft pad_to_sensor_m is for backend=real; the simulated fingers have their sensors at the pads")
         if self.fps <= 0 or 500 % self.fps:
             raise ValueError(f"umi_ft fps must divide the 500 Hz control rate (e.g. 5, 10, 20), got {self.fps}")

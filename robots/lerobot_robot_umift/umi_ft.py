@@ -83,6 +83,14 @@ class UmiFt(Robot):
             safety = dataclasses.replace(safety, other_force_limit_n=self.config.other_force_limit_n)
         return dataclasses.replace(loop_config, safety=safety)
 
+    def real_loop_config(self):
+        """The compliance loop's config on the real arm: SPEC 4 defaults, the fingers' sensor offset, the limits."""
+        from lerobot_umift.control.fingers import FingerGeometry
+        from lerobot_umift.control.loop import ComplianceLoopConfig
+
+        left, right = FingerGeometry.umift_mounts(self.config.pad_to_sensor_m)
+        return self._safety(ComplianceLoopConfig(geometry=FingerGeometry(left=left, right=right)))
+
     def _connect_sim(self) -> None:
         from lerobot_umift.sim.env import UmiftEnv
 
@@ -106,7 +114,6 @@ class UmiFt(Robot):
         self.arm.connect(start_backend=False)
 
     def _connect_real(self) -> None:
-        from lerobot_umift.control.loop import ComplianceLoopConfig
         from lerobot_umift.hardware import RealBackendConfig, RealUmiFtBackend
         from lerobot_umift.hardware.coinft_source import CoinFTWrenchSource
         from lerobot_umift.hardware.ur5e import UR5eConfig
@@ -138,7 +145,7 @@ class UmiFt(Robot):
         camera.start()
         self._phone = camera
         try:
-            self.arm = CompliantArm(backend, camera, self._safety(ComplianceLoopConfig()), self._arm_config(), runner_mode="thread")
+            self.arm = CompliantArm(backend, camera, self.real_loop_config(), self._arm_config(), runner_mode="thread")
             self.arm.connect()
         except BaseException:
             camera.stop()

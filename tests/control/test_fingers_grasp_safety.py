@@ -61,6 +61,30 @@ def test_public_pipeline_geometry_matches_spec_numbers():
     assert np.allclose(geometry.right.tcp_T_sensor(0.02)[:3, 3], [0.166, 0.081, 0.01])
 
 
+@pytest.mark.parametrize("geometry", [FingerGeometry(), FingerGeometry.public_pipeline()], ids=["umift", "public"])
+def test_a_pure_squeeze_reads_as_grasp_force_and_adds_nothing_at_the_tcp(geometry):
+    """Equal compression on both pads: the grasp force is its size and the fused TCP wrench is zero."""
+    squeeze = np.zeros(6)
+    squeeze[geometry.grasp_axis_index] = 10.0 * geometry.compression_sign  # 10 N of compression, as each sensor reads it
+    assert np.isclose(geometry.grasp_force_n(squeeze, squeeze), 10.0)
+    for width in (0.0, 0.04, 0.09):
+        np.testing.assert_allclose(geometry.wrench_tcp(squeeze, squeeze, width), np.zeros(6), atol=1e-9)
+
+
+def test_a_geometry_whose_grasp_axes_do_not_face_each_other_is_refused():
+    public = FingerGeometry.public_pipeline()
+    with pytest.raises(ValueError, match="do not face each other.*fix grasp_axis_index"):
+        FingerGeometry(left=public.left, right=public.right, grasp_axis_index=2)  # both sensors' z point along -x
+
+
+def test_the_loop_refuses_a_safety_axis_other_than_the_geometry_grasp_axis():
+    from lerobot_umift.control.loop import ComplianceLoopConfig
+
+    with pytest.raises(ValueError, match=r"safety.grasp_axis_index \(2\) differs from geometry.grasp_axis_index \(1\)"):
+        ComplianceLoopConfig(geometry=FingerGeometry.public_pipeline())
+    ComplianceLoopConfig(geometry=FingerGeometry.public_pipeline(), safety=SafetyConfig(grasp_axis_index=1))
+
+
 def test_sensor_mount_rejects_a_non_rotation():
     with pytest.raises(ValueError, match="tcp_R_sensor"):
         SensorMount(np.diag([1.0, 1.0, -1.0]), np.zeros(3), np.array([0.0, 1.0, 0.0]))
@@ -124,6 +148,17 @@ def test_safety_lightbulb_limit_and_nan():
 def test_safety_config_validation():
     with pytest.raises(ValueError, match="other_force_limit_n"):
         SafetyConfig(other_force_limit_n=0.0)
+    with pytest.raises(ValueError, match="grasp_axis_limit_n must be finite"):
+        SafetyConfig(grasp_axis_limit_n=math.inf)  # a force limit is never switched off
+    SafetyConfig(torque_limit_nm=math.inf)  # the paper sets no torque limit
+
+
+def test_safety_flags_an_infinite_reading_and_refuses_a_wrong_sized_wrench():
+    monitor = SafetyMonitor()  # torque limit inf: inf <= inf, so only the finiteness check catches it
+    event = monitor.check(np.zeros(6), np.array([0, 0, 0, np.inf, 0, 0]))
+    assert event is not None and event.finger == "right" and event.axis == "tx" and "is +inf: sensor fault" in event.describe()
+    with pytest.raises(ValueError, match="left wrench must have 6 values"):
+        monitor.check(np.zeros(7), np.zeros(5))  # 12 values in all: the shape of the pair alone would pass
 
 
 def test_cached_fusion_matches_the_batched_formula_and_follows_the_width():

@@ -86,3 +86,24 @@ def test_bad_config_names_the_fix():
         UmiFtConfig(backend="real")
     with pytest.raises(ValueError, match="backend must be one of"):
         UmiFtConfig(backend="gazebo")
+    with pytest.raises(ValueError, match="grasp_axis_limit_n must be 0 .* got -5"):
+        UmiFtConfig(grasp_axis_limit_n=-5.0)  # was silently the default limit
+    with pytest.raises(ValueError, match="other_force_limit_n must be 0 .* got nan"):
+        UmiFtConfig(other_force_limit_n=float("nan"))
+    with pytest.raises(ValueError, match="pad_to_sensor_m is for backend=real"):
+        UmiFtConfig(pad_to_sensor_m=0.01)
+
+
+def test_the_real_arm_loop_takes_the_sensor_offset_and_limits_from_the_config():
+    from lerobot_umift.control.fingers import FingerGeometry
+
+    robot = UmiFt(UmiFtConfig(backend="real", ur_host="127.0.0.1", pad_to_sensor_m=0.012, grasp_axis_limit_n=30.0))
+    config = robot.real_loop_config()
+    left = config.geometry.left.tcp_T_sensor(0.04)[:3, 3]
+    np.testing.assert_allclose(left, [0.0, 0.012 + 0.02, 0.0])  # 12 mm behind the left pad, which is at +w/2
+    assert config.safety.grasp_axis_limit_n == 30.0 and config.safety.other_force_limit_n == 20.0
+    # the offset moves where a finger's wrench acts on the arm: a 5 N shear on the left pad gives 0.06 N·m more
+    shear = np.array([5.0, 0, 0, 0, 0, 0])
+    moment = config.geometry.wrench_tcp(shear, np.zeros(6), 0.04)[3:]
+    default = FingerGeometry().wrench_tcp(shear, np.zeros(6), 0.04)[3:]
+    assert np.isclose(np.linalg.norm(moment - default), 5.0 * 0.012)
