@@ -162,7 +162,8 @@ def label_episode(
         wrench_left, wrench_right: (N, 6) external wrenches in the sensor frames. With
             ``sample_times_s`` they are the full-rate stream (N samples at ``config.sample_rate_hz``);
             without, they are one sample per frame (N == T) and the window is scaled to the frame rate.
-        frame_times_s: (T,) frame timestamps; required with ``sample_times_s``.
+        frame_times_s: (T,) frame timestamps; required (with per-frame wrenches they give the frame
+            rate, which sets the smoothing window in frames).
         sample_times_s: (N,) timestamps of the wrench samples, same clock as ``frame_times_s``.
         config: label constants.
     """
@@ -183,10 +184,13 @@ def label_episode(
         if left.shape[0] != n_frames:
             raise ValueError(f"per-frame wrenches need one sample per frame ({n_frames}), got {left.shape[0]}")
         sample_widths = widths
-        if frame_times_s is not None and n_frames > 1:
-            frame_rate_hz = (n_frames - 1) / max(float(frame_times_s[-1] - frame_times_s[0]), 1e-9)
-        else:
-            frame_rate_hz = config.sample_rate_hz
+        if frame_times_s is None:
+            raise ValueError(
+                "per-frame wrenches need frame_times_s: the smoothing window is a time "
+                f"({config.smoothing_window_s:.3f} s), so it is counted in frames at the frame rate"
+            )
+        span_s = float(frame_times_s[-1] - frame_times_s[0]) if n_frames > 1 else 0.0
+        frame_rate_hz = (n_frames - 1) / span_s if span_s > 0 else 1.0
         window = max(1, int(round(config.smoothing_window_s * frame_rate_hz)))
         frame_sample = np.arange(n_frames)
     else:

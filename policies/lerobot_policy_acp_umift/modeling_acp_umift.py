@@ -179,6 +179,23 @@ def relative_action_bounds(
     return flat.min(axis=0), flat.max(axis=0)
 
 
+def check_stiffness_labels_in_range(config: AcpUmiftConfig, low: np.ndarray, high: np.ndarray) -> None:
+    """Refuse a dataset whose stiffness labels leave the range the policy clips its outputs to.
+
+    Labels made with other constants (``umift label --k-max 5000``, the ACP paper's) would be
+    learnt, then clipped at inference without a word, and the commanded force would come out wrong.
+    """
+    kinds = _dimension_kinds(config.model_action_names)
+    for index in (i for i, kind in enumerate(kinds) if kind == "stiffness"):
+        lowest, highest = float(low[index]), float(high[index])
+        if lowest < config.k_min_n_per_m - 1e-3 or highest > config.k_max_n_per_m + 1e-3:
+            raise ValueError(
+                f"the dataset's stiffness labels span [{lowest:g}, {highest:g}] N/m, outside the policy's "
+                f"[{config.k_min_n_per_m:g}, {config.k_max_n_per_m:g}]: pass --policy.k_min_n_per_m={lowest:g} "
+                f"--policy.k_max_n_per_m={highest:g} (the k_min / k_max the labels were made with)"
+            )
+
+
 def _read_dataset_columns(dataset_meta) -> dict[str, np.ndarray] | None:
     import pandas as pd
 
@@ -356,6 +373,9 @@ class AcpUmiftModel(nn.Module):
         self.action_normalizer = action_normalizer(config)
         self.register_buffer("loss_weights", action_loss_weights(config), persistent=False)
         self.pose_history_normalizer = pose_history_normalizer(config)
+        # How many weight-average updates the weights have had: saved with them, so a resumed
+        # training continues the EMA warm-up where it stopped instead of starting it again.
+        self.register_buffer("ema_update_count", torch.zeros((), dtype=torch.long))
         unet_settings = _UnetSettings(
             action_feature=PolicyFeature(type=FeatureType.ACTION, shape=(self.action_dim,)),
             down_dims=tuple(config.down_dims),
@@ -411,7 +431,8 @@ class AcpUmiftModel(nn.Module):
             past_poses = self.pose_history_normalizer.normalize(relative_pose9(world_T_current, state[..., :9]).flatten(1))
         return torch.cat([fused.float(), past_poses], dim=-1), world_T_current
 
-    def compute_loss(self, batch: dict[str, Tensor]) -> Tensor:
+    def compute_loss(self, batch: dict[str, Tensor], reduction: str = "mean") -> Tensor:
+        """The weighted denoising loss: a scalar (``mean``) or one value per sample (``none``, shape (B,))."""
         global_cond, world_T_current = self._conditioning(batch)
         with torch.autocast(device_type=global_cond.device.type, enabled=False):
             relative = dataset_action_to_model(
@@ -425,10 +446,12 @@ class AcpUmiftModel(nn.Module):
             prediction = self.unet(noisy, timesteps, global_cond=global_cond).float()
         truth = noise if self.config.prediction_type == "epsilon" else target
         loss = F.mse_loss(prediction, truth, reduction="none") * self.loss_weights
+        mask = torch.ones_like(loss[..., :1], dtype=torch.bool)
         if self.config.do_mask_loss_for_padding and "action_is_pad" in batch:
             mask = (~batch["action_is_pad"]).unsqueeze(-1)
-            return (loss * mask).sum() / (mask.sum() * loss.shape[-1]).clamp_min(1)
-        return loss.mean()
+        if reduction == "none":
+            return (loss * mask).sum(dim=(1, 2)) / (mask.sum(dim=(1, 2)) * loss.shape[-1]).clamp_min(1)
+        return (loss * mask).sum() / (mask.sum() * loss.shape[-1]).clamp_min(1)
 
     def _encoder_precision(self, device_type: str):
         """bf16 autocast for the encoders and fusion under ``use_amp`` (matmul-bound: AMX makes ViT-B/32 ~3x faster)."""
@@ -496,6 +519,7 @@ class AcpUmiftPolicy(PreTrainedPolicy):
             columns = _read_dataset_columns(dataset_meta)
             if columns is not None:
                 low, high = relative_action_bounds(config, columns["action"], columns["state"], columns["episode"], columns["frame"])
+                check_stiffness_labels_in_range(config, low, high)
                 self.model.action_normalizer.set_bounds(low, high)
                 low, high = relative_pose_history_bounds(config, columns["state"], columns["episode"], columns["frame"])
                 self.model.pose_history_normalizer.set_bounds(low, high)
@@ -503,7 +527,6 @@ class AcpUmiftPolicy(PreTrainedPolicy):
         self.ema_model: AcpUmiftModel | None = None
         if config.use_ema:
             self.ema_model = copy.deepcopy(self.model).requires_grad_(False)
-        self.ema_updates = 0
         self._queues: dict[str, deque] = {}
         self.reset()
 
@@ -518,11 +541,20 @@ class AcpUmiftPolicy(PreTrainedPolicy):
         """The model inference runs: the weight average when EMA is on, else the trained weights."""
         return self.ema_model if self.ema_model is not None else self.model
 
+    @property
+    def ema_updates(self) -> int:
+        """Weight-average updates so far, counted across resumed trainings (0 without EMA)."""
+        return int(self.model.ema_update_count) if self.ema_model is not None else 0
+
     def update(self) -> None:
-        """After each optimiser step (``lerobot-train`` calls it): move the weight average towards the weights."""
+        """After each optimiser step (``lerobot-train`` calls it): move the weight average towards the weights.
+
+        A checkpoint holds the average only, so ``lerobot-train --resume=true`` goes on training
+        from the averaged weights; the average's warm-up goes on from its saved update count.
+        """
         if self.ema_model is None:
             return
-        self.ema_updates += 1
+        self.model.ema_update_count += 1
         update_average(self.ema_model, self.model, self.config.ema_schedule.decay(self.ema_updates))
 
     def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:
@@ -552,14 +584,16 @@ class AcpUmiftPolicy(PreTrainedPolicy):
         result = model.model.load_state_dict(weights, strict=False)
         # Checkpoints from before the pose-history normaliser lack its bounds; its identity fallback
         # feeds them the raw poses they were trained on. Anything else missing is an error.
-        missing = [k for k in result.missing_keys if not k.startswith("pose_history_normalizer.")]
+        missing = [k for k in result.missing_keys if not k.startswith("pose_history_normalizer.") and k != "ema_update_count"]
         if missing or result.unexpected_keys:
             raise RuntimeError(
                 f"acp_umift checkpoint {model_file} does not match this policy: missing {missing[:5]}, "
                 f"unexpected {result.unexpected_keys[:5]}. Was it trained with other --policy.* flags?"
             )
-        if result.missing_keys:
+        if any(k.startswith("pose_history_normalizer.") for k in result.missing_keys):
             logger.info("acp_umift checkpoint %s predates the pose-history normaliser: past poses stay raw", model_file)
+        if "ema_update_count" in result.missing_keys:
+            logger.info("acp_umift checkpoint %s predates the saved EMA update count: a resumed average warms up again", model_file)
         if model.ema_model is not None:
             model.ema_model.load_state_dict(model.model.state_dict())
         return model
@@ -581,10 +615,13 @@ class AcpUmiftPolicy(PreTrainedPolicy):
         # The stacked observation of the latest re-plan, (B, n_obs_steps, ...) per key; None before the first.
         self.last_plan_observation: dict[str, Tensor] | None = None
 
-    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
-        """Diffusion (epsilon) loss on a training batch."""
-        loss = self.model.compute_loss(with_time_axis(batch))
-        return loss, {"loss": loss.item()}
+    def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
+        """Diffusion loss on a training batch; ``reduction="none"`` gives one loss per sample
+        (``lerobot-train --sample_weighting...`` weights them)."""
+        if reduction not in ("mean", "none"):
+            raise ValueError(f"acp_umift forward(reduction=...) must be 'mean' or 'none', got {reduction!r}")
+        loss = self.model.compute_loss(with_time_axis(batch), reduction)
+        return loss, {"loss": loss.mean().item()}
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:

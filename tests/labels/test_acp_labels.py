@@ -96,6 +96,20 @@ def test_per_frame_fallback_matches_full_rate_labels_for_a_constant_push():
     np.testing.assert_allclose(full.stiffness_n_per_m, 200.0)
 
 
+def test_per_frame_fallback_smooths_over_the_window_in_time_not_in_samples():
+    """A push starting mid-episode: with per-frame wrenches the 0.56 s window spans about 6 frames at 10 fps,
+    so free-space frames well before the push stay stiff, as with the full-rate stream."""
+    poses, width, left, right, frames, samples = _streams(lambda t: np.array([0.0, 0.0, -10.0 * (t >= 1.5), 0, 0, 0]), n_frames=30)
+    per_frame = np.searchsorted(samples, frames)
+    full = label_episode(poses, width, left, right, frame_times_s=frames, sample_times_s=samples)
+    fallback = label_episode(poses, width, left[per_frame], right[per_frame], frame_times_s=frames)
+    for labels in (full, fallback):
+        np.testing.assert_allclose(labels.stiffness_n_per_m[:10], 3000.0)  # up to 0.9 s: free space
+        np.testing.assert_allclose(labels.stiffness_n_per_m[20:], 200.0)  # from 2.0 s: the full 10 N push
+    with pytest.raises(ValueError, match="per-frame wrenches need frame_times_s"):
+        label_episode(poses, width, left[per_frame], right[per_frame])  # 200 frames of window would blur it all
+
+
 def test_acp_action_layout_follows_the_feature_contract():
     from lerobot_umift import features as F
 

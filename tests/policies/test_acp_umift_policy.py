@@ -88,6 +88,38 @@ def test_reference_loss_weight_weighs_the_reference_dimensions_in_a_weighted_mea
     assert loss_at(10.0) != pytest.approx(loss_at(1.0), rel=1e-3)  # the weight changes the loss
 
 
+def test_per_sample_losses_for_lerobot_sample_weighting():
+    """``forward(batch, reduction="none")`` (what ``lerobot-train --sample_weighting`` calls) gives one loss per
+    sample: changing one sample's actions, or padding its last steps, moves its loss alone."""
+    policy = _policy(use_ema=False, do_mask_loss_for_padding=True)
+    policy.eval()  # no random crop: a sample's loss depends on that sample and the seeded noise only
+    batch = make_batch(batch_size=3)
+    batch["action_is_pad"] = torch.zeros(3, HORIZON, dtype=torch.bool)
+
+    def losses(batch, reduction="none"):
+        torch.manual_seed(5)
+        with torch.no_grad():
+            return policy.forward(batch, reduction=reduction)
+
+    per_sample, info = losses(batch)
+    assert per_sample.shape == (3,) and info["loss"] == pytest.approx(per_sample.mean().item())
+    assert losses(batch, "mean")[0].item() == pytest.approx(per_sample.mean().item(), rel=1e-5)
+
+    moved = {**batch, "action": batch["action"].clone()}
+    moved["action"][1, 2:, 18] += 500.0  # sample 1's stiffness labels
+    changed = losses(moved)[0]
+    assert changed[1] != pytest.approx(per_sample[1].item(), rel=1e-3)
+    torch.testing.assert_close(changed[[0, 2]], per_sample[[0, 2]])
+
+    padded = {**batch, "action_is_pad": batch["action_is_pad"].clone()}
+    padded["action_is_pad"][1, 2:] = True  # sample 1 averages over its 2 real steps; the others are unchanged
+    with_padding = losses(padded)[0]
+    torch.testing.assert_close(with_padding[[0, 2]], per_sample[[0, 2]])
+    assert with_padding[1] != pytest.approx(per_sample[1].item(), rel=1e-3)
+    with pytest.raises(ValueError, match="must be 'mean' or 'none'"):
+        policy.forward(batch, reduction="sum")
+
+
 @pytest.mark.parametrize("encoding", ["pose", "spring_force"])
 def test_sample_prediction_denoises_to_the_fitted_chunk(encoding):
     """With the clean chunk as target, a policy fitted to one batch generates that batch's executed actions."""
@@ -446,6 +478,19 @@ def test_ema_follows_the_trained_weights_and_is_what_acts_and_is_saved(tmp_path)
     loaded = AcpUmiftPolicy.from_pretrained(tmp_path)
     torch.testing.assert_close(loaded.predict_action_chunk(obs, noise=noise), acted)
     torch.testing.assert_close(loaded.model.state_dict()[name], moved)
+    # Resumed, the average's warm-up goes on from its 3 updates (decay 0.65 next), not from 0 (0.41).
+    assert loaded.ema_updates == 3
+    loaded.train()
+    before = {k: v.clone() for k, v in loaded.ema_model.named_parameters()}
+    with torch.no_grad():
+        for parameter in loaded.model.parameters():
+            parameter.add_(0.01)
+    loaded.update()
+    decay = loaded.config.ema_schedule.decay(4)
+    assert decay > 0.6
+    trained = dict(loaded.model.named_parameters())
+    for key in (name, "obs_proj.weight"):
+        torch.testing.assert_close(loaded.ema_model.state_dict()[key], decay * before[key] + (1 - decay) * trained[key].detach())
 
 
 def test_without_ema_the_trained_weights_act():

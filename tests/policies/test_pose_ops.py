@@ -115,6 +115,21 @@ def test_relative_action_bounds_cover_every_training_chunk():
     assert low[18] >= 200 and high[18] <= 3000 and high[20] <= 9
 
 
+def test_stiffness_labels_outside_the_policy_range_are_refused_with_the_flags_to_set():
+    from lerobot_policy_acp_umift.modeling_acp_umift import check_stiffness_labels_in_range
+
+    config = tiny_config("acp")
+    low, high = np.zeros(21), np.ones(21)
+    low[18], high[18] = 200.0, 3000.0  # the default label constants (SPEC 5, UMI-FT public code)
+    check_stiffness_labels_in_range(config, low, high)
+    high[18] = 5000.0  # labelled with the ACP paper's k_max: clipped to 3000 at inference otherwise
+    with pytest.raises(ValueError, match=r"span \[200, 5000\] N/m.*--policy.k_max_n_per_m=5000"):
+        check_stiffness_labels_in_range(config, low, high)
+    dp_force = tiny_config("dp_force")  # no stiffness output: nothing to compare
+    width = len(dp_force.model_action_names)
+    check_stiffness_labels_in_range(dp_force, np.full(width, -1e6), np.full(width, 1e6))
+
+
 def test_pose_history_bounds_are_tight_on_every_past_pose_and_normalise_them_to_unit_range():
     from lerobot_policy_acp_umift.modeling_acp_umift import pose_history_normalizer, relative_pose_history_bounds
 
