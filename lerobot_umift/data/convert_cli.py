@@ -29,6 +29,13 @@ def register(subparsers) -> None:
     parser.add_argument("--task", default="handheld UMI-FT demonstration", help="language instruction stored with every frame")
     parser.add_argument("--keep-partial", action="store_true", help="keep an episode cut short by a stream dropout")
     parser.add_argument("--fill-missing-depth", action="store_true", help="zarr episodes without depth get an all-zero depth map")
+    parser.add_argument(
+        "--zarr-poses",
+        choices=("tcp", "camera"),
+        default="tcp",
+        help="what a zarr's ts_pose_fb_0 is: the TCP pose (default: the public training code reads it as the end "
+        "effector's) or the phone camera's (then the iPhone mount's camera-to-TCP transform is applied, SPEC 3)",
+    )
     parser.add_argument("--open-width-m", type=float, default=0.11, help="fully open width for ArUco calibration (m)")
     parser.add_argument("--closed-width-m", type=float, default=0.0, help="fully closed width for ArUco calibration (m)")
     parser.add_argument("--width-calibration", default=None, help="ArUco width calibration JSON to use for sessions without gripper_width.csv")
@@ -40,7 +47,10 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Convert and print the summary; one clear line on bad input."""
+    import numpy as np
+
     from lerobot_umift.data.converter import ConversionError, ConvertConfig, convert
+    from lerobot_umift.recording.assembler import public_camera_T_tcp
 
     try:
         config = ConvertConfig(
@@ -52,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
             task=args.task,
             keep_partial=args.keep_partial,
             fill_missing_depth=args.fill_missing_depth,
+            zarr_camera_T_tcp=tuple(map(tuple, public_camera_T_tcp() if args.zarr_poses == "camera" else np.eye(4))),
             open_width_m=args.open_width_m,
             closed_width_m=args.closed_width_m,
             width_calibration=args.width_calibration,

@@ -14,7 +14,8 @@ frame); ``gripper_0`` (width, m) + ``gripper_time_stamps_0``; ``wrench_left_0`` 
 ``wrench_time_stamps_0``; ``depth_0`` (M, H, W[, 1]) metres + ``depth_time_stamps_0``.
 
 ``ts_pose_fb_0`` is the pose the public training code reads as the end-effector pose, so it is
-taken as world_T_tcp (pass another ``camera_T_tcp`` to the converter if yours is a camera pose).
+taken as world_T_tcp; if yours is the camera's pose, ``umift convert --zarr-poses camera`` (or
+``ConvertConfig.zarr_camera_T_tcp``) applies the phone mount's camera-to-TCP transform.
 Images compressed with imagecodecs' numcodecs (JPEG XL in the public pipeline) need
 ``pip install imagecodecs``; they are registered automatically when it is installed.
 """

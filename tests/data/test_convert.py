@@ -15,7 +15,7 @@ from lerobot_umift.cli import main as umift
 from lerobot_umift.data.converter import ConvertConfig, convert
 from lerobot_umift.data.zarr_source import write_replay_buffer
 from lerobot_umift.features import block_rows_from_names, split_raw_state
-from lerobot_umift.geometry import matrix_to_pose9
+from lerobot_umift.geometry import matrix_to_pose9, pose9_to_matrix
 from lerobot_umift.recording.assembler import public_camera_T_tcp
 from lerobot_umift.recording.session import read_session, write_session
 from lerobot_umift.recording.synthetic import synthetic_session
@@ -120,6 +120,14 @@ def test_the_public_zarr_replay_buffer_converts(tmp_path, hf_home):
         assert pose_x.min() - 1e-6 <= state[:, 0].min() and state[:, 0].max() <= pose_x.max() + 1e-6
         width = sessions[e].width_m
         assert width.min() - 1e-6 <= state[:, 9].min() and state[:, 9].max() <= width.max() + 1e-6
+
+    # The same buffer read as camera poses: every frame's pose is the TCP one times the phone mount's camera_T_tcp.
+    assert umift(["convert", str(buffer), "--repo-id", "local/zarr_cam", "--root", str(tmp_path / "ds_cam"), "--image-height",
+                  str(H), "--image-width", str(W), "--zarr-poses", "camera", "--no-progress"]) == 0
+    _, _, camera_states = episode_states(load_dataset("local/zarr_cam", tmp_path / "ds_cam"))
+    as_tcp, as_camera = pose9_to_matrix(states[:, :9]), pose9_to_matrix(camera_states[:, :9])
+    np.testing.assert_allclose(as_camera, as_tcp @ public_camera_T_tcp(), atol=1e-5)
+    assert np.abs(as_camera[:, :3, 3] - as_tcp[:, :3, 3]).max() > 0.1  # the mount's 22 cm, not a rounding
 
 
 def test_a_zarr_with_unsynchronised_finger_clocks_and_no_depth(tmp_path, hf_home):
