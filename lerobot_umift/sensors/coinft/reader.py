@@ -296,8 +296,7 @@ class CoinFTReader:
         if self._serial is not None and self.config.send_start and self._error is None:
             # The device may already be gone; stopping must not fail.
             with contextlib.suppress(Exception):
-                self._serial.write(COMMAND_IDLE.encode())
-                self._serial.flush()
+                self._serial.write(COMMAND_IDLE.encode())  # bounded by write_timeout; no flush (tcdrain has none)
         self._read_loop.join()
         if self._serial is not None:
             with contextlib.suppress(Exception):
@@ -349,8 +348,7 @@ class CoinFTReader:
         if self._serial is None:
             raise CoinFTError(f"CoinFT on {self.config.port} is not open: call start() first")
         try:
-            self._serial.write(command.encode())
-            self._serial.flush()
+            self._serial.write(command.encode())  # bounded by write_timeout; no flush (tcdrain has none)
         except Exception as exc:  # noqa: BLE001 - serial raises several types for a dead link
             raise CoinFTDisconnectedError(
                 f"CoinFT on {self.config.port}: sending {command!r} failed ({exc}): check the cable, then reconnect()"
@@ -377,6 +375,7 @@ class CoinFTReader:
             self._tare = None
             self._tare_acc = []
             self._tare_seen = 0
+            self._ma_history = self._ma_history[:0]  # smoothing starts again with the new tare's wrenches
 
     @property
     def tare(self) -> np.ndarray | None:

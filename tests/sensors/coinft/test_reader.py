@@ -205,6 +205,32 @@ def test_tare_calibration_and_moving_average_are_applied(make_device):
     assert np.ptp(samples.right[60:], axis=0).max() > 0  # the signal moves
 
 
+def test_retare_measures_a_new_tare_and_smooths_only_what_follows_it(make_device):
+    device = make_device()
+    calibration = {"left": random_calibration(1), "right": random_calibration(2)}
+    config = CoinFTReaderConfig(port=device.port, tare_samples=60, tare_skip_samples=10, moving_average_samples=10)
+    with CoinFTReader(config, calibrations=calibration) as reader:
+        assert reader.wait_tared(timeout_s=3.0)
+        assert reader.wait_for_samples(200, timeout_s=3.0)
+        first_tare = reader.tare
+        reader.retare()
+        assert reader.tare is None
+        assert reader.wait_tared(timeout_s=3.0)
+        count = reader.sample_count
+        assert reader.wait_for_samples(count + 60, timeout_s=3.0)
+        samples = reader.history()
+    raw = samples.raw_counts.astype(np.float64)
+    start = 60 + int(np.flatnonzero(np.isnan(samples.counts_tared[60:, 0, 0]))[0])  # the new tare window's first sample
+    tare = tare_offsets(raw[start:], skip=10, total=60)
+    np.testing.assert_allclose(reader.tare, tare)
+    assert not np.allclose(tare, first_tare)  # the counts moved on: a new measurement, not the old one
+    after = start + 60
+    np.testing.assert_allclose(samples.counts_tared[after:], raw[after:] - tare, atol=1e-2)
+    unsmoothed = np.stack([calibration[f].calibrate(raw[after:, i] - tare[i]) for i, f in enumerate(("left", "right"))], axis=1)
+    expected, _ = causal_moving_average(np.zeros((0, 2, 6)), unsmoothed, 10)  # no wrench of the old tare in the window
+    np.testing.assert_allclose(samples.wrench[after:], expected, atol=1e-6)
+
+
 def test_idle_pauses_the_watchdog_and_stream_resumes(make_device):
     device = make_device()
     with _reader(device.port) as reader:
