@@ -33,6 +33,10 @@ from lerobot_umift.recording.session import RawSession, SessionError
 
 logger = logging.getLogger(__name__)
 
+# The slowest stream (the 10 Hz ultrawide; SPEC 3) has samples 0.1 s apart: a median step beyond
+# this is a stamp in other units (milliseconds), which would otherwise read as a silent stream.
+MAX_SAMPLE_STEP_S = 1.0
+
 FLAT_ENDS = {"rgb": "episode_rgb0_len", "robot": "episode_robot0_len", "gripper": "episode_gripper0_len", "wrench": "episode_wrench0_len", "depth": "episode_depth0_len"}
 
 
@@ -172,7 +176,16 @@ class ZarrReplayBuffer:
 
         def times(name: str, stream: str, required: str | None = None) -> np.ndarray | None:
             values = read(name, stream, required)
-            return None if values is None else values.astype(float).reshape(-1)
+            if values is None:
+                return None
+            values = values.astype(float).reshape(-1)
+            step = float(np.median(np.diff(values))) if len(values) > 2 else 0.0
+            if step > MAX_SAMPLE_STEP_S:
+                raise ZarrSourceError(
+                    f"{where}/{name}: samples {step:g} apart; time stamps must be in seconds (every stream runs at "
+                    f"10 Hz or more): divide milliseconds by 1000 (nanoseconds by 1e9) and export again"
+                )
+            return values
 
         fix = "re-export the episode with the public post-processing (it writes rgb, pose, gripper and wrench arrays)"
         rgb = read("rgb_0", "rgb", fix)

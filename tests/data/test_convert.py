@@ -162,6 +162,17 @@ def test_the_right_finger_is_paired_by_nearest_earlier_sample_never_a_later_one(
         resample_right_finger(left_times, left, right_times + 10, right)
 
 
+def test_zarr_stamps_in_milliseconds_are_named(tmp_path, hf_home, capsys):
+    import zarr
+
+    buffer = write_replay_buffer(tmp_path / "rb.zarr", [synthetic_session(duration_s=1.0)])
+    group = zarr.open_group(str(buffer), mode="a")["data"]["episode_0"]
+    group["rgb_time_stamps_0"][:] = group["rgb_time_stamps_0"][:] * 1000.0
+    assert umift(["convert", str(buffer), "--repo-id", "local/z", "--root", str(tmp_path / "ds"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "rgb_time_stamps_0: samples" in err and "divide milliseconds by 1000" in err
+
+
 def test_a_session_without_width_gets_it_from_the_aruco_tags(tmp_path, hf_home):
     session = synthetic_session(duration_s=1.6, image_size=(240, 320))
     intrinsics = CameraIntrinsics.from_fov(320, 240)
