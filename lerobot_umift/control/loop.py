@@ -115,6 +115,7 @@ class ComplianceLoop:
         self._wrench_left = np.zeros(6)
         self._wrench_right = np.zeros(6)
         self._last_wrench_time_s: float | None = None
+        self._grasp_target_over_limit = False
         self._tick_index = 0
         self._stopped_by: SafetyEvent | None = None
         self._grasp_force_n = 0.0
@@ -142,7 +143,19 @@ class ComplianceLoop:
         self.timing = LoopTiming()
 
     def set_targets(self, targets: ControlTargets) -> None:
-        """Track ``targets`` from the next tick on (they are held until replaced)."""
+        """Track ``targets`` from the next tick on (they are held until replaced).
+
+        A grasp-force target at or above the grasp-axis safety limit would close the fingers until
+        the limit stops the arm: that is said once (per stretch of such targets), not left to the stop.
+        """
+        limit = self.config.safety.grasp_axis_limit_n
+        over = targets.grasp_force_n >= limit
+        if over and not self._grasp_target_over_limit:
+            logger.warning(
+                "grasp-force target %.1f N is at or above the %.0f N grasp-axis safety limit: the squeeze will stop the "
+                "arm (raise the limit for this task, or check the policy's force output)", targets.grasp_force_n, limit
+            )
+        self._grasp_target_over_limit = over
         self.targets = targets
 
     def clear_stop(self) -> None:

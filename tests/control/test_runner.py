@@ -54,3 +54,14 @@ def test_a_refused_grasp_input_stops_the_fingers_not_the_loop():
     assert loop.grasp.rejected_inputs >= 1
     assert abs(backend.gripper_width_m - width) < 1e-4  # commanded velocity 0: they stay where they were
     assert runner.error is None and not backend.held
+
+
+def test_a_grasp_force_target_over_the_safety_limit_is_said_once(caplog):
+    loop = ComplianceLoop(PointMassBackend(None, np.eye(4)))
+    loop.start()
+    with caplog.at_level("WARNING", logger="lerobot_umift.control.loop"):
+        for force in (10.0, 30.0, 31.0, 12.0, 26.0):
+            loop.set_targets(dataclasses.replace(_targets(0.0), grasp_force_n=force))
+    warnings = [r.getMessage() for r in caplog.records if "grasp-axis safety limit" in r.getMessage()]
+    assert len(warnings) == 2  # 30 N (then 31 N is the same stretch), and 26 N after 12 N
+    assert warnings[0].startswith("grasp-force target 30.0 N is at or above the 25 N grasp-axis safety limit")
