@@ -184,11 +184,16 @@ def test_reads_never_block_the_caller(make_device):
         reader.stop()
 
 
-def test_tare_calibration_and_moving_average_are_applied(make_device):
-    device = make_device()
+def _calibrated_reader(port: str) -> tuple[CoinFTReader, dict]:
+    """A reader taring on samples 10..59 and smoothing over 10, with a random calibration per finger."""
     calibration = {"left": random_calibration(1), "right": random_calibration(2)}
-    config = CoinFTReaderConfig(port=device.port, tare_samples=60, tare_skip_samples=10, moving_average_samples=10)
-    with CoinFTReader(config, calibrations=calibration) as reader:
+    config = CoinFTReaderConfig(port=port, tare_samples=60, tare_skip_samples=10, moving_average_samples=10)
+    return CoinFTReader(config, calibrations=calibration), calibration
+
+
+def test_tare_calibration_and_moving_average_are_applied(make_device):
+    reader, calibration = _calibrated_reader(make_device().port)
+    with reader:
         assert reader.wait_tared(timeout_s=3.0)
         assert reader.wait_for_samples(150, timeout_s=3.0)
         samples = reader.history()
@@ -206,10 +211,8 @@ def test_tare_calibration_and_moving_average_are_applied(make_device):
 
 
 def test_retare_measures_a_new_tare_and_smooths_only_what_follows_it(make_device):
-    device = make_device()
-    calibration = {"left": random_calibration(1), "right": random_calibration(2)}
-    config = CoinFTReaderConfig(port=device.port, tare_samples=60, tare_skip_samples=10, moving_average_samples=10)
-    with CoinFTReader(config, calibrations=calibration) as reader:
+    reader, calibration = _calibrated_reader(make_device().port)
+    with reader:
         assert reader.wait_tared(timeout_s=3.0)
         assert reader.wait_for_samples(200, timeout_s=3.0)
         first_tare = reader.tare
