@@ -399,12 +399,14 @@ class AcpUmiftModel(nn.Module):
         self.depth_scale_to_m = DEPTH_UNITS[config.depth_unit]
 
     def backbone_parameters(self) -> list[nn.Parameter]:
-        """Parameters of the two image backbones (trained at the lower backbone learning rate).
+        """Parameters of the two image encoders (trained at the lower backbone learning rate).
 
-        Only the (possibly pretrained) backbones: the layers on top of them, the soft-argmax keypoints
-        and the feature norm, start from scratch and train at the base rate.
+        The whole encoders, the soft-argmax keypoint layer and feature norm on top of a backbone
+        included: moving those to the base group would change the optimiser's parameter groups, and
+        ``lerobot-train --resume=true`` could no longer load the optimiser state of a checkpoint
+        trained before (LeRobot matches the groups' lengths).
         """
-        return list(self.rgb_encoder.backbone.parameters()) + list(self.depth_encoder.backbone.parameters())
+        return list(self.rgb_encoder.parameters()) + list(self.depth_encoder.parameters())
 
     def depth_to_image(self, depth: Tensor) -> Tensor:
         """(N, 1, H, W) depth in the dataset's unit -> (N, 3, H, W) in [0, 1], clipped at ``depth_clip_m``."""

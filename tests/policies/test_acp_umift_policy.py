@@ -509,19 +509,6 @@ def _blob_images(n: int, size: int, generator: torch.Generator) -> tuple[torch.T
     return torch.exp(-d2 / (2 * 0.05**2))[:, None].expand(-1, 3, -1, -1).contiguous(), centre
 
 
-def test_only_the_backbones_train_at_the_backbone_rate():
-    """The soft-argmax keypoints and the feature norm start from scratch: base rate, even over a pretrained backbone."""
-    policy = _policy(vision_backbone="test_convnext", vision_pool="spatial_softmax", vision_feature_stage=1,
-                     image_feature_norm="batch", optimizer_backbone_lr=3e-5)
-    base, backbone = policy.get_optim_params()
-    assert backbone["lr"] == 3e-5
-    slow = {id(p) for p in backbone["params"]}
-    for encoder in (policy.model.rgb_encoder, policy.model.depth_encoder):
-        assert {id(p) for p in encoder.backbone.parameters()} <= slow
-        heads = list(encoder.keypoints.parameters()) + list(encoder.feature_norm.parameters())
-        assert heads and not {id(p) for p in heads} & slow
-
-
 def test_spatial_softmax_encoder_learns_where_an_object_is():
     """A small random-init conv stage read by the soft-argmax locates a blob to a few % of the image
     in 150 steps; the pooled vector of the same network stays at chance (about 0.17) that long."""
