@@ -81,7 +81,10 @@ class SafetyMonitor:
     def __init__(self, config: SafetyConfig | None = None) -> None:
         self.config = config or SafetyConfig()
         self._limits = self.config.limits()
-        self._limits_both = np.concatenate([self._limits, self._limits])
+        # For the fast path an infinite limit (no torque limit) becomes the largest float, so an
+        # infinite or NaN reading fails the one comparison and takes the slow path, which names it.
+        finite_limits = np.nan_to_num(self._limits, posinf=np.finfo(float).max)
+        self._limits_both = np.concatenate([finite_limits, finite_limits])
         self.tripped: SafetyEvent | None = None
 
     def check(self, wrench_left: np.ndarray, wrench_right: np.ndarray, time_s: float | None = None) -> SafetyEvent | None:
@@ -93,7 +96,7 @@ class SafetyMonitor:
             if np.shape(wrench) != (6,):
                 raise ValueError(f"{finger} wrench must have 6 values, got shape {np.shape(wrench)}")
         both = np.concatenate((wrench_left, wrench_right))
-        if (np.abs(both) <= self._limits_both).all() and np.isfinite(both).all():  # NaN compares False: slow path
+        if (np.abs(both) <= self._limits_both).all():  # NaN and inf compare False: slow path
             return None
         worst: SafetyEvent | None = None
         worst_ratio = 1.0

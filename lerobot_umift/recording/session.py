@@ -70,8 +70,9 @@ class RawSession:
                     f"the {name} stream has {len(values)} samples but {len(times)} time stamps: the session is "
                     "truncated or its files are from different recordings; export it again"
                 )
-            if len(times) > 1 and np.any(np.diff(times) < 0):
-                first = int(np.argmax(np.diff(times) < 0))
+            backwards = np.flatnonzero(np.diff(times) < 0)
+            if len(backwards):
+                first = int(backwards[0])
                 raise SessionError(
                     f"the {name} time stamps go back in time after sample {first} ({times[first]:.6f} -> "
                     f"{times[first + 1]:.6f} s): streams are aligned by time, so they must be in recording order"

@@ -452,12 +452,12 @@ class AcpUmiftModel(nn.Module):
             prediction = self.unet(noisy, timesteps, global_cond=global_cond).float()
         truth = noise if self.config.prediction_type == "epsilon" else target
         loss = F.mse_loss(prediction, truth, reduction="none") * self.loss_weights
-        mask = torch.ones_like(loss[..., :1], dtype=torch.bool)
+        per_sample = reduction == "none"
         if self.config.do_mask_loss_for_padding and "action_is_pad" in batch:
             mask = (~batch["action_is_pad"]).unsqueeze(-1)
-        if reduction == "none":
-            return (loss * mask).sum(dim=(1, 2)) / (mask.sum(dim=(1, 2)) * loss.shape[-1]).clamp_min(1)
-        return (loss * mask).sum() / (mask.sum() * loss.shape[-1]).clamp_min(1)
+            dims = (1, 2) if per_sample else None
+            return (loss * mask).sum(dim=dims) / (mask.sum(dim=dims) * loss.shape[-1]).clamp_min(1)
+        return loss.mean(dim=(1, 2)) if per_sample else loss.mean()
 
     def _encoder_precision(self, device_type: str):
         """bf16 autocast for the encoders and fusion under ``use_amp`` (matmul-bound: AMX makes ViT-B/32 ~3x faster)."""
