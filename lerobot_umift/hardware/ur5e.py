@@ -15,11 +15,12 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
+from lerobot_umift.control.admittance import AdmittanceConfig
 from lerobot_umift.geometry import exp_so3, log_so3
 from lerobot_umift.hardware.errors import UR5eError
 from lerobot_umift.hardware.ur_pose import transform_from_ur_pose, ur_pose_from_transform
@@ -103,6 +104,22 @@ def _default_receive_factory(host: str, frequency_hz: float) -> Any:
     except ImportError as error:
         raise UR5eError("ur_rtde is not installed: pip install 'lerobot_umift[ur]' (PyPI package ur-rtde)") from error
     return rtde_receive.RTDEReceiveInterface(host, frequency_hz)
+
+
+def admittance_within_arm_limits(admittance: AdmittanceConfig, arm: UR5eConfig) -> AdmittanceConfig:
+    """``admittance`` with its speed limits lowered to the arm's step limits (never raised).
+
+    :meth:`UR5eArm.servo` moves at most ``max_tcp_speed_m_s * period`` a command from the last
+    target, while the admittance integrates its own virtual body. Were the virtual body allowed to
+    go faster, it would run ahead of the arm: the pose the loop believes it commands would not be
+    the one sent, and the spring, the damping and the safety stop would act on the wrong state.
+    Limited here, every admittance step is one the arm takes as it is.
+    """
+    return replace(
+        admittance,
+        max_linear_speed_m_s=min(admittance.max_linear_speed_m_s, arm.max_tcp_speed_m_s),
+        max_angular_speed_rad_s=min(admittance.max_angular_speed_rad_s, arm.max_tcp_angular_speed_rad_s),
+    )
 
 
 def clip_to_box(position: np.ndarray, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, bool]:

@@ -83,13 +83,23 @@ class UmiFt(Robot):
             safety = dataclasses.replace(safety, other_force_limit_n=self.config.other_force_limit_n)
         return dataclasses.replace(loop_config, safety=safety)
 
+    def _ur5e_config(self):
+        from lerobot_umift.hardware.ur5e import UR5eConfig
+
+        tcp_offset = tuple(self.config.tcp_offset) if self.config.tcp_offset else None
+        return UR5eConfig(host=self.config.ur_host, tcp_offset=tcp_offset)
+
     def real_loop_config(self):
-        """The compliance loop's config on the real arm: SPEC 4 defaults, the fingers' sensor offset, the limits."""
+        """The compliance loop's config on the real arm: SPEC 4 defaults, the fingers' sensor offset, the
+        force limits, and the admittance's speed limits no faster than the arm's step limits."""
+        from lerobot_umift.control.admittance import AdmittanceConfig
         from lerobot_umift.control.fingers import FingerGeometry
         from lerobot_umift.control.loop import ComplianceLoopConfig
+        from lerobot_umift.hardware.ur5e import admittance_within_arm_limits
 
         left, right = FingerGeometry.umift_mounts(self.config.pad_to_sensor_m)
-        return self._safety(ComplianceLoopConfig(geometry=FingerGeometry(left=left, right=right)))
+        admittance = admittance_within_arm_limits(AdmittanceConfig(), self._ur5e_config())
+        return self._safety(ComplianceLoopConfig(admittance=admittance, geometry=FingerGeometry(left=left, right=right)))
 
     def _connect_sim(self) -> None:
         from lerobot_umift.sim.env import UmiftEnv
@@ -116,7 +126,6 @@ class UmiFt(Robot):
     def _connect_real(self) -> None:
         from lerobot_umift.hardware import RealBackendConfig, RealUmiFtBackend
         from lerobot_umift.hardware.coinft_source import CoinFTWrenchSource
-        from lerobot_umift.hardware.ur5e import UR5eConfig
         from lerobot_umift.hardware.wsg50_client import WSG50Config
         from lerobot_umift.sensors.coinft import CoinFTReader, CoinFTReaderConfig
 
@@ -129,9 +138,8 @@ class UmiFt(Robot):
                 port=self.config.coinft_port, left_calibration=self.config.left_calibration, right_calibration=self.config.right_calibration
             )
         )
-        tcp_offset = tuple(self.config.tcp_offset) if self.config.tcp_offset else None
         backend = RealUmiFtBackend(
-            RealBackendConfig(arm=UR5eConfig(host=self.config.ur_host, tcp_offset=tcp_offset), gripper=WSG50Config(host=self.config.wsg_host, port=self.config.wsg_port)),
+            RealBackendConfig(arm=self._ur5e_config(), gripper=WSG50Config(host=self.config.wsg_host, port=self.config.wsg_port)),
             CoinFTWrenchSource(reader),
         )
         from lerobot_umift.deploy.phone_camera import PhoneWristCamera

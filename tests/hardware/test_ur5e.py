@@ -161,3 +161,43 @@ def test_disconnect_stops_and_closes_everything_once():
     names = [c[0] for c in robot.calls]
     assert names[-4:] == ["servoStop", "stopScript", "control.disconnect", "receive.disconnect"]
     assert names.count("stopScript") == 1
+
+
+def _drive_admittance_through_the_arm(admittance_config, ticks: int = 400) -> tuple[UR5eArm, float]:
+    """A stiff admittance pulled to a target 0.3 m and 1 rad away, each command sent to the arm;
+    returns the arm and the largest distance between what the admittance commanded and what was sent."""
+    from lerobot_umift.control.admittance import AdmittanceController
+    from lerobot_umift.control.stiffness import rotate_stiffness, stiffness_matrix_tool
+
+    arm = connected_arm(FakeUR())
+    start = arm.read_tcp_pose()
+    target = start.copy()
+    target[:3, 3] += [0.3, 0.0, 0.0]
+    target[:3, :3] = start[:3, :3] @ rot_z(1.0)
+    stiffness = rotate_stiffness(target[:3, :3], stiffness_matrix_tool(2500.0, np.zeros(3)))
+    controller = AdmittanceController(admittance_config)
+    controller.reset(start)
+    worst = 0.0
+    for _ in range(ticks):
+        command = controller.step(target, stiffness, np.zeros(6))
+        sent = arm.servo(command)
+        worst = max(worst, float(np.linalg.norm(sent[:3, 3] - command[:3, 3])))
+    return arm, worst
+
+
+def test_the_admittance_within_the_arm_limits_never_runs_ahead_of_the_arm():
+    from lerobot_umift.control.admittance import AdmittanceConfig
+    from lerobot_umift.hardware.ur5e import admittance_within_arm_limits
+
+    arm_config = UR5eConfig(host="10.0.0.2", tcp_offset=TCP)
+    # the UMI-FT defaults (1 m/s, 3 rad/s) outrun the arm's 0.25 m/s step limit: the virtual body drifts off
+    _, drift = _drive_admittance_through_the_arm(AdmittanceConfig())
+    assert drift > 0.05
+    limited = admittance_within_arm_limits(AdmittanceConfig(), arm_config)
+    assert (limited.max_linear_speed_m_s, limited.max_angular_speed_rad_s) == (0.25, 0.16)
+    arm, drift = _drive_admittance_through_the_arm(limited)
+    assert drift < 1e-9  # every command is sent as the admittance computed it
+    assert arm.commands_sent == 400
+    # a slower admittance is kept as it is: the limits are only ever lowered
+    slow = AdmittanceConfig(max_linear_speed_m_s=0.1, max_angular_speed_rad_s=0.05)
+    assert admittance_within_arm_limits(slow, arm_config) == slow

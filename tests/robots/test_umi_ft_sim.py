@@ -107,3 +107,12 @@ def test_the_real_arm_loop_takes_the_sensor_offset_and_limits_from_the_config():
     moment = config.geometry.wrench_tcp(shear, np.zeros(6), 0.04)[3:]
     default = FingerGeometry().wrench_tcp(shear, np.zeros(6), 0.04)[3:]
     assert np.isclose(np.linalg.norm(moment - default), 5.0 * 0.012)
+
+
+def test_the_real_arm_loop_moves_no_faster_than_the_arm_steps():
+    from lerobot_umift.hardware.ur5e import UR5eConfig
+
+    config = UmiFt(UmiFtConfig(backend="real", ur_host="127.0.0.1")).real_loop_config()
+    arm = UR5eConfig(host="127.0.0.1")
+    assert config.admittance.max_linear_speed_m_s == arm.max_tcp_speed_m_s
+    assert config.admittance.max_angular_speed_rad_s == arm.max_tcp_angular_speed_rad_s
