@@ -19,6 +19,7 @@ from lerobot_umift.sim.tasks.skewer import (
     SLICE_RADIUS_M,
     SPIKE_RADIUS_M,
     START_HEIGHT_ABOVE_TIP_M,
+    TABLE_TOP_Z_M,
     SkewerZucchiniTask,
     is_face_contact,
 )
@@ -79,7 +80,9 @@ def test_opening_the_fingers_drops_the_slice(skewer_env):
 
 def test_info_says_where_the_slice_is_against_the_spike(skewer_env):
     _, start = skewer_env.reset(seed=4)
-    assert start["slice_bottom_above_tip_m"] == pytest.approx(START_HEIGHT_ABOVE_TIP_M, abs=0.001)
+    # the start height is the home pose's: above the tip by the nominal height, less the table's jitter
+    table_dz = skewer_env.task_impl.table_top_z - TABLE_TOP_Z_M
+    assert start["slice_bottom_above_tip_m"] == pytest.approx(START_HEIGHT_ABOVE_TIP_M - table_dz, abs=0.001)
     assert 0.0 < start["slice_axis_offset_m"] < math.hypot(0.04, 0.04) + 0.006  # the start is drawn within 4 cm of the tip
     infos = []
     end = run_expert(skewer_env, seed=4, infos=infos)

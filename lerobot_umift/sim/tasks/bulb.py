@@ -86,7 +86,7 @@ MAX_SLIP_M = 0.015
 TABLE_TOP_Z_M = 0.0
 SOCKET_XY_M = (0.55, 0.05)
 SOCKET_BODY_HEIGHT_M = 0.04  # collar top above the table
-START_HEIGHT_ABOVE_COLLAR_M = 0.06
+START_HEIGHT_ABOVE_COLLAR_M = 0.06  # the bulb's bottom above the nominal collar top at the start
 
 
 @dataclass(frozen=True)
@@ -293,7 +293,9 @@ class BulbInsertionTask(Task):
         tcp_yaw = self.socket_yaw + pin_offset + (math.pi if rng.random() < 0.5 else 0.0)
         world_R_tcp = rot_z(tcp_yaw) @ np.diag([1.0, -1.0, -1.0])
         tcp_T_bulb = make_transform(np.diag([1.0, -1.0, -1.0]), self.grasp_offset_tcp + [0.0, 0.0, GRIP_CENTRE_M])
-        bottom_z = self.collar_top[2] + START_HEIGHT_ABOVE_COLLAR_M
+        # the start height is fixed in the robot's base frame (a home pose), not above the jittered or
+        # lowered socket: a lower table is seen lower and needs a longer way down
+        bottom_z = TABLE_TOP_Z_M + SOCKET_BODY_HEIGHT_M + START_HEIGHT_ABOVE_COLLAR_M
         start_xy = self.collar_top[:2] + rng.uniform(-0.04, 0.04, 2)
         world_T_tcp = make_transform(world_R_tcp, [start_xy[0], start_xy[1], bottom_z + GRIP_CENTRE_M + self.grasp_offset_tcp[2]])
         world_T_bulb = world_T_tcp @ tcp_T_bulb

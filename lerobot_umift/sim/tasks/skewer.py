@@ -237,7 +237,8 @@ class SkewerZucchiniTask(Task):
         yaw = float(rng.uniform(-0.15, 0.15))
         world_R_tcp = rot_z(yaw) @ np.diag([1.0, -1.0, -1.0])
         start_xy = self.spike_tip[:2] + rng.uniform(-0.04, 0.04, 2)
-        slice_bottom_z = self.spike_tip[2] + START_HEIGHT_ABOVE_TIP_M
+        # the start height is fixed in the robot's base frame (a home pose), not above the jittered spike
+        slice_bottom_z = TABLE_TOP_Z_M + SPIKE_TIP_HEIGHT_M + START_HEIGHT_ABOVE_TIP_M
         # TCP z is down: the slice centre is grasp_offset below/above the TCP along the approach
         tcp_z = slice_bottom_z + g.thickness_m / 2 + self.grasp_offset_tcp[2]
         world_T_tcp = make_transform(world_R_tcp, [start_xy[0], start_xy[1], tcp_z])

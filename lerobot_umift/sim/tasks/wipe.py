@@ -62,6 +62,7 @@ DRAWING_HALF_Y_M = 0.11  # along the strokes
 INK_HALF_X_M = 0.04
 INK_HALF_Y_M = 0.09
 TABLE_TOP_Z_M = 0.0
+START_HEIGHT_ABOVE_TABLE_M = 0.25  # TCP start height above the nominal table top
 BOARD_CENTER_XY_M = (0.55, -0.08)
 ERASER_CENTER_XY_M = (0.50, 0.22)
 
@@ -252,7 +253,10 @@ class WhiteboardWipeTask(Task):
         ink_center = rng.uniform(-0.005, 0.005, 2)
         self.ink = draw_ink(self.texel_dx, self.texel_dy, ink_center, rng, g.unseen_ink)
         self._reset_counters()
-        start = make_transform(rot_z(float(rng.uniform(-0.1, 0.1))) @ np.diag([1.0, -1.0, -1.0]), [0.45, 0.05, self.table_top_z + 0.25])
+        # the start pose is fixed in the robot's base frame, as a real robot's home pose: it does not
+        # follow the table, so a lower table (``table_height``, the training jitter) is seen lower
+        start_z = TABLE_TOP_Z_M + START_HEIGHT_ABOVE_TABLE_M
+        start = make_transform(rot_z(float(rng.uniform(-0.1, 0.1))) @ np.diag([1.0, -1.0, -1.0]), [0.45, 0.05, start_z])
         return StartState(world_T_tcp=start, gripper_width_m=0.08)
 
     def after_settle(self, sim) -> None:
