@@ -53,6 +53,7 @@ class EvalRun:
     video: str | None = None
     scene: str = LAB
     training_data: str = LAB
+    episode_rewards: tuple[float, ...] = ()  # each episode's summed reward, in order (lerobot-eval's per_task)
 
     @property
     def in_lab(self) -> bool:
@@ -85,10 +86,16 @@ def read_run(folder: str | Path) -> EvalRun:
     info_path = folder / "eval_info.json"
     if not info_path.exists():
         raise ReportError(f"{folder} has no eval_info.json: pass folders written by lerobot-eval --output_dir=...")
-    overall = json.loads(info_path.read_text())
-    overall = overall.get("overall", overall.get("aggregated", {}))
-    episodes = int(overall.get("n_episodes", 0))
-    successes = round(float(overall.get("pc_success", 0.0)) / 100.0 * episodes)
+    info = json.loads(info_path.read_text())
+    overall = info.get("overall", info.get("aggregated", {}))
+    episodes = overall.get("n_episodes", len(info.get("per_episode") or []) or None)  # older LeRobot: no count
+    if episodes is None or "pc_success" not in overall:
+        raise ReportError(
+            f"{info_path} holds no success rate and episode count (overall.pc_success, overall.n_episodes): "
+            "is it a finished lerobot-eval run? Evaluate again with lerobot-eval --output_dir=..."
+        )
+    episodes = int(episodes)
+    successes = round(float(overall["pc_success"]) / 100.0 * episodes)
     label_path = folder / "umift_run.json"
     scene = training_data = LAB
     if label_path.exists():
@@ -102,12 +109,17 @@ def read_run(folder: str | Path) -> EvalRun:
         task, variant, scenario = folder.parts[-3:]
         policy = VARIANT_LABELS.get(variant, variant)
     videos = overall.get("video_paths") or []
-    return EvalRun(folder, policy, task, scenario, successes, episodes, videos[0] if videos else None, scene, training_data)
+    rewards = tuple(float(r) for entry in info.get("per_task") or [] for r in entry.get("metrics", {}).get("sum_rewards", []))
+    return EvalRun(folder, policy, task, scenario, successes, episodes, videos[0] if videos else None, scene, training_data, rewards)
 
 
 def find_runs(paths: list[str | Path]) -> list[EvalRun]:
     """Every run under the given folders."""
-    runs = [read_run(info.parent) for path in paths for info in sorted(Path(path).rglob("eval_info.json"))]
+    folders: dict[Path, Path] = {}  # a folder under two of the paths counts once
+    for path in paths:
+        for info in sorted(Path(path).rglob("eval_info.json")):
+            folders.setdefault(info.parent.resolve(), info.parent)
+    runs = [read_run(folder) for folder in folders.values()]
     if not runs:
         raise ReportError(f"no eval_info.json under {', '.join(map(str, paths))}: run lerobot-eval with --output_dir inside them")
     return runs
@@ -123,11 +135,28 @@ def pool_runs(runs: list[EvalRun]) -> list[EvalRun]:
         groups[(run.policy, run.task, run.scenario, run.scene, run.training_data)].append(run)
     pooled = []
     for (policy, task, scenario, scene, training_data), members in groups.items():
+        _refuse_repeated_episodes(members)
         folder = next((run.folder for run in members if run.forces is not None), members[0].folder)
         video = next((run.video for run in members if run.video), None)
         successes, episodes = sum(run.successes for run in members), sum(run.episodes for run in members)
         pooled.append(EvalRun(folder, policy, task, scenario, successes, episodes, video, scene, training_data))
     return pooled
+
+
+def _refuse_repeated_episodes(members: list[EvalRun]) -> None:
+    """Two folders with the same per-episode rewards hold the same episodes (one ``--seed`` evaluated
+    twice): pooled, they would count each episode twice and make every test look surer than it is."""
+    seen: dict[tuple[float, ...], Path] = {}
+    for run in members:
+        if len(run.episode_rewards) < 2:
+            continue
+        if run.episode_rewards in seen:
+            raise ReportError(
+                f"{seen[run.episode_rewards]} and {run.folder} hold the same {len(run.episode_rewards)} episodes of "
+                f"{run.policy} on {run.task} [{run.scenario}] (the same --seed evaluated twice?): leave one out, or "
+                "evaluate again with another --seed"
+            )
+        seen[run.episode_rewards] = run.folder
 
 
 def _scenarios(task: str, runs: list[EvalRun]) -> list[str]:
@@ -225,6 +254,8 @@ def wild_table(runs: list[EvalRun], lab_runs: list[EvalRun] = ()) -> str:
     recorded, as a reference) takes its lab-data cell from ``lab_runs``, the main tables' runs of the
     same policy, task and scenario. The paper's figure is that of the held-out scene only.
     """
+    from lerobot_umift.sim.scenes_wild import TEST_SCENE
+
     lab_columns = {(r.task, r.scenario) for r in runs if r.scene == LAB}
     policies = {run.policy for run in runs}
     references = [r for r in lab_runs if (r.task, r.scenario) in lab_columns and r.policy in policies]
@@ -238,7 +269,7 @@ def wild_table(runs: list[EvalRun], lab_runs: list[EvalRun] = ()) -> str:
         for column in columns:
             match = [r for r in runs if (r.policy, r.training_data) == (policy, data) and (r.task, r.scenario, r.scene) == column]
             cells.append(f"{match[0].successes}/{match[0].episodes}" if match else "-")
-        paper = [PAPER_WILD_RESULTS.get(task, {}).get(data) for task, _, scene in columns if scene != LAB]
+        paper = [PAPER_WILD_RESULTS.get(task, {}).get(data) for task, _, scene in columns if scene == TEST_SCENE]
         paper_cell = ", ".join(f"{k}/{n}" for k, n in (p for p in paper if p)) or "-"
         lines.append(f"| {policy} | {data} | " + " | ".join(cells) + f" | {paper_cell} |")
     return "\n".join(lines)

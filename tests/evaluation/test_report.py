@@ -107,3 +107,51 @@ def test_force_plots_follow_the_table_order(tmp_path):
     assert [run.policy for run in traced_runs(find_runs([tmp_path / "eval"]))] == ["ACP", "DP w/ F", "DP"]
     write_report([tmp_path / "eval"], tmp_path / "report")
     assert (tmp_path / "report" / f"forces_{task}.png").stat().st_size > 5_000
+
+
+def _with_episodes(folder, rewards: list[float]):
+    """Add lerobot-eval's per-episode rewards (per_task[*].metrics.sum_rewards) to an eval_info.json."""
+    path = folder / "eval_info.json"
+    info = json.loads(path.read_text())
+    info["per_task"] = [{"task_group": "umift", "task_id": 0, "metrics": {"sum_rewards": rewards}}]
+    path.write_text(json.dumps(info))
+    return folder
+
+
+def test_the_same_episodes_are_never_counted_twice(tmp_path):
+    task = "SkewerZucchini-v0"
+    folder = _with_episodes(_eval_output(tmp_path / "seed1000" / task / "acp" / "normal", 1, 3), [0.5, 1.2, 0.7])
+    # a folder reached through two of the paths given counts once
+    _, markdown = write_report([tmp_path / "seed1000", tmp_path / "seed1000" / task], tmp_path / "report")
+    assert "| ACP | 1/3 |" in markdown
+    # the same seed evaluated into a second folder: the same episodes, refused with the fix
+    copy = _eval_output(tmp_path / "again" / task / "acp" / "normal", 1, 3)
+    (copy / "eval_info.json").write_text((folder / "eval_info.json").read_text())
+    with pytest.raises(ReportError, match="the same 3 episodes .* another --seed"):
+        write_report([tmp_path / "seed1000", tmp_path / "again"], tmp_path / "report")
+    # another seed's episodes pool as before
+    _with_episodes(copy, [0.1, 1.9, 0.3])
+    _, markdown = write_report([tmp_path / "seed1000", tmp_path / "again"], tmp_path / "report")
+    assert "| ACP | 2/6 |" in markdown
+
+
+def test_an_eval_info_without_counts_is_refused_not_read_as_zero(tmp_path):
+    folder = tmp_path / "eval" / "SkewerZucchini-v0" / "acp" / "normal"
+    folder.mkdir(parents=True)
+    (folder / "eval_info.json").write_text(json.dumps({"overall": {"avg_sum_reward": 1.0}}))
+    with pytest.raises(ReportError, match="no success rate and episode count .* lerobot-eval --output_dir"):
+        find_runs([tmp_path / "eval"])
+    # an older LeRobot's layout: the count is the per-episode list's length
+    (folder / "eval_info.json").write_text(json.dumps({"per_episode": [{}, {}, {}, {}], "aggregated": {"pc_success": 50.0}}))
+    (run,) = find_runs([tmp_path / "eval"])
+    assert (run.successes, run.episodes) == (2, 4)
+
+
+def test_the_paper_figure_stands_beside_the_held_out_scene_only(tmp_path):
+    task = "SkewerZucchini-v0"
+    for scene, k in (("wild_03", 4), ("wild_test", 2)):
+        folder = _eval_output(tmp_path / "wild" / scene, k, 5)
+        write_run_info(folder, "acp", task, "normal", scene=scene, training_data="in-the-wild")
+    _, markdown = write_report([tmp_path / "wild"], tmp_path / "report")
+    row = next(line for line in markdown.splitlines() if line.startswith("| ACP | in-the-wild"))
+    assert row == "| ACP | in-the-wild | 4/5 | 2/5 | 20/20 |"  # was "20/20, 20/20": the training scene's column too
