@@ -9,7 +9,7 @@
 #   EPISODES=30 STEPS=600 bash examples/reproduce_sim.sh              # the CPU smoke scale of docs/results.md
 #
 # Scale knobs (environment variables): TASKS, EPISODES (demos per task; default the paper's counts),
-# WILD_EPISODES (diverse-scene skewering demos; default EPISODES), STEPS (training steps per policy),
+# WILD_EPISODES (diverse-scene skewering demos; default EPISODES, else the paper's 630), STEPS (training steps per policy),
 # BATCH, EVAL_EPISODES (per scenario, >= 5), JOBS (evaluations run side by side), SEED, WORK, WILD (0 skips
 # the in-the-wild study), RESULTS (the markdown written, default docs/results.md), EXECUTION_NOISE_MM
 # (DART-style noise on the experts' commanded positions, `umift sim-record --execution-noise-mm`; default 0),
@@ -42,7 +42,10 @@ declare -A SCENARIOS=([WhiteboardWipe-v0]="normal board_height table_height new_
                       [SkewerZucchini-v0]="normal yellow thicker fork"
                       [BulbInsertion-v0]="normal table_height stiffer_socket")
 WILD_TASK=SkewerZucchini-v0
-export WANDB_MODE=disabled HF_HUB_OFFLINE=${HF_HUB_OFFLINE:-1}
+export WANDB_MODE=disabled
+# Offline by default only where nothing is downloaded: the CPU configuration's backbones start from random
+# weights; the paper size's pretrained CLIP comes from the Hub at its first run.
+if [[ " ${POLICY_SIZE[*]} " == *" --policy.pretrained_backbone=false "* ]]; then export HF_HUB_OFFLINE=${HF_HUB_OFFLINE:-1}; fi
 mkdir -p "$WORK"
 TIMINGS=$WORK/timings.tsv
 start=$(date +%s)
@@ -105,7 +108,8 @@ if [ "$WILD" = 1 ]; then
   # The lab-data ACP of the main table (recorded and trained here when TASKS left the task out).
   record_and_label "$WILD_TASK" "${EPISODES:-${PAPER_DEMOS[$WILD_TASK]}}" "$WILD_TASK"
   train "$WILD_TASK" acp "$WORK/train/$WILD_TASK/acp"
-  # Same demo count as the lab data, spread over the 15 training scenes; the held-out scene is never recorded.
+  # Spread over the 15 training scenes (the held-out scene is never recorded): EPISODES as the lab data, else
+  # the paper's 630 against its 200 lab demos.
   record_and_label "$WILD_TASK" "${WILD_EPISODES:-${EPISODES:-630}}" "${WILD_TASK}_wild" wild
   train "${WILD_TASK}_wild" acp "$WORK/train/${WILD_TASK}_wild/acp"
   mkdir -p "$WORK/eval_wild"

@@ -31,7 +31,9 @@ class ControlTargets:
         world_T_virtual: where the admittance spring pulls (equal to the reference when stiff).
         stiffness_world: 6x6 SPD stiffness in world axes at the TCP.
         gripper_width_m: width target.
-        grasp_force_n: compressive grasp-force target (0: width control only).
+        grasp_force_n: compressive grasp-force target. 0 asks for no squeeze: the grasp loop's force
+            term then backs off any measured one, so an object is held only by the width command past
+            it (Kp / Kf = 5/3 N per mm with the public gains; DP's gripper).
         stiffness_clamped: True when the scalar stiffness was outside range and clamped.
     """
 

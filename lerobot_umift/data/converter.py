@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_umift.data.dataset_card import write_dataset_card
+from lerobot_umift.data.wrench_frames import PUBLIC_FRAMES, UMIFT_FRAMES, check_frames, write_wrench_frames
 from lerobot_umift.data.dataset_features import handheld_dataset_features
 from lerobot_umift.features import wrench_block_rows
 from lerobot_umift.recording.assembler import (
@@ -324,16 +325,37 @@ def assemble_episode(session: RawSession, camera_T_tcp: np.ndarray, config: Conv
 
 def convert(sources: list[str | Path], config: ConvertConfig, progress: bool = True) -> ConversionSummary:
     """Convert every episode of ``sources`` into one new dataset at ``config.root``."""
+    frames = {str(source): source_wrench_frames(source) for source in sources}
+    if len(set(frames.values())) > 1:
+        public = [s for s, f in frames.items() if f == PUBLIC_FRAMES]
+        others = [s for s, f in frames.items() if f != PUBLIC_FRAMES]
+        raise ConversionError(
+            f"the sources mix the public pipeline's zarr buffers ({', '.join(public)}: wrenches in its sensor frames) with "
+            f"handheld sessions ({', '.join(others)}: this project's frames); labels need one set per dataset, so convert "
+            "them into two datasets (two --root folders)"
+        )
     episodes = [episode for source in sources for episode in discover_episodes(source, config)]
-    return write_episodes(episodes, config, progress)
+    return write_episodes(episodes, config, progress, wrench_frames=next(iter(frames.values()), UMIFT_FRAMES))
 
 
-def write_episodes(episodes: list[tuple[str, EpisodeLoader]], config: ConvertConfig, progress: bool = True) -> ConversionSummary:
+def source_wrench_frames(source: str | Path) -> str:
+    """The sensor frames of a source's wrenches: the public pipeline's for a zarr buffer, this project's otherwise."""
+    from lerobot_umift.data.zarr_source import is_zarr_buffer
+
+    return PUBLIC_FRAMES if is_zarr_buffer(source) else UMIFT_FRAMES
+
+
+def write_episodes(
+    episodes: list[tuple[str, EpisodeLoader]], config: ConvertConfig, progress: bool = True, wrench_frames: str = UMIFT_FRAMES
+) -> ConversionSummary:
     """Write episodes (name, loader of (session, camera_T_tcp)) as one new dataset at ``config.root``.
 
     The one writer of handheld-format datasets besides ``lerobot-record`` itself: the converter and
     ``umift sim-record`` both come through here, so every dataset has the live recorder's features.
+    ``wrench_frames`` names the sensor frames of the wrenches (``data.wrench_frames``); it is
+    recorded in the dataset's ``meta/`` for ``umift label``.
     """
+    check_frames(wrench_frames)
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.utils.feature_utils import build_dataset_frame
     from tqdm import tqdm
@@ -381,5 +403,6 @@ def write_episodes(episodes: list[tuple[str, EpisodeLoader]], config: ConvertCon
     finally:
         dataset.finalize()
         # also when a loader stops the run: the card then describes the episodes written before
-        write_dataset_card(Path(config.root), config, summary, wrench_block_rows(config.fps))
+        write_wrench_frames(config.root, wrench_frames)
+        write_dataset_card(Path(config.root), config, summary, wrench_block_rows(config.fps), wrench_frames)
     return summary

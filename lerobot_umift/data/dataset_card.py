@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from lerobot_umift.data.wrench_frames import PUBLIC_FRAMES, UMIFT_FRAMES
 from lerobot_umift.features import (
     DEPTH_KEY,
     HANDHELD_ACTION_NAMES,
@@ -22,6 +23,19 @@ CONVERTED_ORIGIN = (
     "each finger and an iPhone for RGB, LiDAR depth and ARKit pose), converted with `umift convert`\n"
     "(lerobot-umift)."
 )
+
+WRENCH_FRAME_TEXT = {
+    UMIFT_FRAMES: (
+        "as this project mounts the sensors: in the TCP frame (z along the approach, y the grasp\n"
+        "  axis with the left finger on +y) the left sensor is turned Rx(+90 deg) and the right Rx(-90 deg), each\n"
+        "  z axis pointing at the object, at the pads +-w/2 along y; a squeeze reads negative Fz"
+    ),
+    PUBLIC_FRAMES: (
+        "as the public UMI-FT training pipeline gives them (SPEC 4): left sensor Ry(-90 deg) at\n"
+        "  (0.166, -0.081, w/2) m, right sensor ZY Euler (180, 90) deg at (0.166, 0.081, w/2) m, in that\n"
+        "  pipeline's tool frame; a squeeze reads negative Fy"
+    ),
+}
 
 CARD_TEMPLATE = """---
 license: apache-2.0
@@ -85,9 +99,9 @@ copies it into the labelled one as `observation.wrench_block`).
 
 ## Frames and conventions
 
-- Wrenches: each finger's CoinFT frame; the sensor-to-TCP transforms depend on the gripper width (UMI-FT
-  public training pipeline: left sensor Ry(-90 deg) at (0.166, -0.081, w/2) m, right sensor ZY Euler
-  (180, 90) deg at (0.166, 0.081, w/2) m). Grasp force = mean of the two fingers' compressive grasp-axis force.
+- Wrenches: each finger's CoinFT frame, {wrench_frames}.
+  `meta/umift_wrench_frames.json` records which (`"{frames_name}"`), and `umift label` takes its
+  sensor-to-TCP transforms from it. Grasp force = mean of the two fingers' compressive grasp-axis force.
 - Time: every stream is aligned by its own timestamps (latest sample at or before the frame time), never
   by index; phone timestamps are moved to the laptop clock by the session's phone clock offset.
 - Pose: raw sessions give ARKit world_T_camera, mapped to the TCP by the phone mount transform; zarr
@@ -95,10 +109,12 @@ copies it into the labelled one as `observation.wrench_block`).
 """
 
 
-def write_dataset_card(root: Path, config, summary, rows: int) -> Path:
-    """Write README.md into the dataset folder."""
+def write_dataset_card(root: Path, config, summary, rows: int, wrench_frames: str = UMIFT_FRAMES) -> Path:
+    """Write README.md into the dataset folder; ``wrench_frames`` names the wrenches' sensor frames."""
     saved = summary.saved
     text = CARD_TEMPLATE.format(
+        wrench_frames=WRENCH_FRAME_TEXT[wrench_frames],
+        frames_name=wrench_frames,
         repo_id=config.repo_id,
         origin=config.origin or CONVERTED_ORIGIN,
         episodes=len(saved),

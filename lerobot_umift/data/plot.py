@@ -70,12 +70,13 @@ def plot_episode(dataset, episode: int, output: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from lerobot_umift.control.fingers import FingerGeometry
+    from lerobot_umift.data.wrench_frames import finger_geometry, resolve_wrench_frames
 
     series = episode_series(dataset, episode)
     t = series["wrench_times_s"]
     left, right = series["wrench_left"], series["wrench_right"]
-    grasp_n = FingerGeometry().grasp_force_n(left, right)
+    frames, _ = resolve_wrench_frames("auto", dataset.root)
+    grasp_n = finger_geometry(frames).grasp_force_n(left, right)
 
     figure = plt.figure(figsize=FIGURE_SIZE_IN, dpi=FIGURE_DPI)
     grid = figure.add_gridspec(5, THUMBNAILS, height_ratios=[1.1, 1, 1, 1, 1])
@@ -98,7 +99,7 @@ def plot_episode(dataset, episode: int, output: str | Path) -> Path:
             axes[2].plot(t, wrench[:, 3 + k], style, lw=0.8, label=f"{finger} {label}")
     axes[2].set_ylabel("torque (N·m)")
     axes[2].legend(loc="upper right", fontsize=7, ncol=6)
-    axes[3].plot(t, grasp_n, color="tab:red", lw=0.9, label="grasp force")
+    axes[3].plot(t, grasp_n, color="tab:red", lw=0.9, label=f"grasp force ({frames} sensor frames)")
     axes[3].set_ylabel("grasp force (N)", color="tab:red")
     width_axis = axes[3].twinx()
     width_axis.step(series["frame_times_s"], 1000 * series["width_m"], where="post", color="tab:blue", label="width")
@@ -139,9 +140,11 @@ def run(args: argparse.Namespace) -> int:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     dataset = LeRobotDataset(args.repo_id or f"local/{root.name}", root=root)
+    from lerobot_umift.data.wrench_frames import WrenchFramesError
+
     try:
         path = plot_episode(dataset, args.episode, args.output)
-    except PlotError as error:
+    except (PlotError, WrenchFramesError) as error:
         print(f"umift plot-episode: {error}", file=sys.stderr)
         return 2
     print(f"wrote {path}")

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
+from lerobot_umift.data.wrench_frames import AUTO, WRENCH_FRAMES, WrenchFramesError
 from lerobot_umift.labels.acp import AcpLabelConfig
-from lerobot_umift.labels.dataset import label_dataset
+from lerobot_umift.labels.dataset import MissingFeaturesError, label_dataset
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -29,6 +31,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--window", type=int, default=defaults.smoothing_window_samples, help="moving-average window, samples at 360 Hz"
     )
     parser.add_argument(
+        "--wrench-frames",
+        choices=(AUTO, *WRENCH_FRAMES),
+        default=AUTO,
+        help="sensor frames of the source's finger wrenches: 'auto' (default) reads meta/umift_wrench_frames.json, "
+        "which umift convert writes ('public' for the public pipeline's zarr buffers), and takes 'umift' (this "
+        "project's mounts, as lerobot-record and umift sim-record give them) where there is none",
+    )
+    parser.add_argument(
         "--keep-wrench-block",
         action="store_true",
         help="also copy the full-rate observation.wrench_block (no policy reads it, and it makes lerobot-train's "
@@ -46,9 +56,19 @@ def run(args: argparse.Namespace) -> int:
         f_high_n=args.f_high,
         smoothing_window_samples=args.window,
     )
-    dataset = label_dataset(
-        args.repo_id, args.root, args.output_repo_id, args.output_root, config, keep_wrench_block=args.keep_wrench_block
-    )
+    try:
+        dataset = label_dataset(
+            args.repo_id,
+            args.root,
+            args.output_repo_id,
+            args.output_root,
+            config,
+            keep_wrench_block=args.keep_wrench_block,
+            wrench_frames=args.wrench_frames,
+        )
+    except (MissingFeaturesError, WrenchFramesError, FileExistsError) as error:
+        print(f"umift label: {error}", file=sys.stderr)
+        return 2
     stiffness = dataset.meta.stats["action"]
     print(
         f"wrote {dataset.meta.total_episodes} episodes, {dataset.meta.total_frames} frames to {dataset.root}; "

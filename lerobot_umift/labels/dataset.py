@@ -22,6 +22,8 @@ nothing recorded is lost: ``umift plot-episode`` reads it there.
 
 from __future__ import annotations
 
+import dataclasses
+import logging
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -30,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_umift import features as F
+from lerobot_umift.data.wrench_frames import AUTO, finger_geometry, resolve_wrench_frames, write_wrench_frames
 from lerobot_umift.labels.acp import AcpLabelConfig, EpisodeLabels, label_episode
 from lerobot_umift.recording.alignment import wrench_window
 
@@ -38,6 +41,9 @@ LABEL_COMMAND_HINT = (
     "UMI-FT data with `umift convert ...`, or write the features.py contract (22-D observation.state named "
     "features.STATE_NAMES)"
 )
+
+
+logger = logging.getLogger(__name__)
 
 
 class MissingFeaturesError(ValueError):
@@ -204,11 +210,16 @@ def label_dataset(
     output_root: str | Path,
     config: AcpLabelConfig | None = None,
     keep_wrench_block: bool = False,
+    wrench_frames: str | None = AUTO,
 ):
     """Write a labelled copy of dataset ``repo_id`` at ``output_root``; returns the new LeRobotDataset.
 
     ``keep_wrench_block`` also writes the full-rate ``observation.wrench_block`` into the copy (off by
     default: it slows training and stays in the source dataset; see the module docstring).
+    ``wrench_frames`` picks the sensor-to-TCP transforms (``data.wrench_frames``): ``auto`` takes the
+    frames the source records (``umift`` where it records none), a name overrides the record (with
+    a warning where they differ), None keeps ``config.geometry`` as given. The frames used are
+    recorded in the labelled copy.
     """
     from lerobot.datasets.dataset_tools import modify_features
     from lerobot.datasets.io_utils import write_stats
@@ -219,6 +230,14 @@ def label_dataset(
     if output_root.exists():
         raise FileExistsError(f"output root {output_root} already exists: choose a new --output-root or delete it")
     source = LeRobotDataset(repo_id, root=root)
+    if wrench_frames is not None:
+        frames, recorded = resolve_wrench_frames(wrench_frames, source.root)
+        if recorded is not None and frames != recorded:
+            logger.warning(
+                "%s records its wrenches in the %r frames; labelling them with the %r frames as asked (--wrench-frames)",
+                source.root, recorded, frames,
+            )
+        config = dataclasses.replace(config, geometry=finger_geometry(frames))
     table = read_source(source.hf_dataset, source.meta.features)
     labels = label_table(table, config)
     # modify_features takes arrays in on-disk row order, which is the loaded table's order.
@@ -269,4 +288,6 @@ def label_dataset(
     stats = dict(labelled.meta.stats or {})
     stats.update(_stats_of(added, labelled.meta.features, table.episode))
     write_stats(stats, output_root)
+    if wrench_frames is not None:
+        write_wrench_frames(output_root, frames)
     return LeRobotDataset(output_repo_id, root=output_root)
