@@ -5,13 +5,25 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from lerobot.configs.policies import PreTrainedConfig
-from lerobot.configs.types import NormalizationMode
+from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 from lerobot.optim import AdamWConfig, DiffuserSchedulerConfig
 
 from lerobot_umift import features as F
 from lerobot_umift.control.stiffness import K_MAX_N_PER_M, K_MIN_N_PER_M
 
 from .ema import EmaSchedule
+
+NORMALIZATION_MAPPING = {
+    "VISUAL": NormalizationMode.IDENTITY,
+    "STATE": NormalizationMode.IDENTITY,
+    "ENV": NormalizationMode.MEAN_STD,
+    "ACTION": NormalizationMode.IDENTITY,
+}
+
+
+def wrench_window_feature(feature: PolicyFeature) -> PolicyFeature:
+    """The wrench window's policy feature, typed ENV: the one input the processor standardises."""
+    return PolicyFeature(type=FeatureType.ENV, shape=tuple(feature.shape))
 
 VARIANTS = ("acp", "dp_force", "dp")
 DEPTH_UNITS = {"mm": 1e-3, "m": 1.0}
@@ -55,8 +67,9 @@ class AcpUmiftConfig(PreTrainedConfig):
     Args:
         variant: ``acp`` (default), ``dp_force`` or ``dp`` (SPEC 6 baselines).
         n_obs_steps: observation frames fed to the network (SPEC 6: 2).
-        horizon: predicted action steps (public 20); a multiple of ``2 ** (len(down_dims) - 1)``.
-        n_action_steps: steps executed before re-planning (public 4).
+        horizon: predicted action steps (public 20, at 6 Hz); a multiple of ``2 ** (len(down_dims) - 1)``.
+            Steps are dataset frames: at the recorder's 10 fps the 20 span 2 s, the paper's 3.3 s.
+        n_action_steps: steps executed before re-planning (public 4: 0.4 s at 10 fps, 0.67 s at 6 Hz).
         action_lead_steps: the executed actions start this many steps after the current frame. The
             label of a frame is the pose recorded at that frame, which the robot already holds when the
             chunk arrives; executing it would stand still for a step at every re-plan (UMI likewise
@@ -129,16 +142,13 @@ class AcpUmiftConfig(PreTrainedConfig):
     action_lead_steps: int = 1
     drop_n_last_frames: int = 0
 
-    # Normalisation of the inputs done by the processor. observation.state stays in physical units
-    # (the pose is made relative inside the model) and the action is normalised inside the model
-    # after the relative-pose conversion; see processor_acp_umift.
-    normalization_mapping: dict[str, NormalizationMode] = field(
-        default_factory=lambda: {
-            "VISUAL": NormalizationMode.IDENTITY,
-            "STATE": NormalizationMode.MEAN_STD,
-            "ACTION": NormalizationMode.IDENTITY,
-        }
-    )
+    # Normalisation of the inputs done by the processor, by feature type. observation.state stays in
+    # physical units (the pose is made relative inside the model) and the action is normalised inside
+    # the model after the relative-pose conversion; only the wrench window is standardised here. It is
+    # typed ENV (validate_features) so that the mapping says so whatever features and statistics
+    # LeRobot hands the normaliser (lerobot-train --policy.path passes every dataset statistic);
+    # see processor_acp_umift.
+    normalization_mapping: dict[str, NormalizationMode] = field(default_factory=lambda: dict(NORMALIZATION_MAPPING))
 
     virtual_target_encoding: str = "pose"
 
@@ -198,6 +208,10 @@ class AcpUmiftConfig(PreTrainedConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if "ENV" not in self.normalization_mapping:
+            # A config saved before the wrench window was typed ENV standardised it as STATE.
+            wrench_mode = self.normalization_mapping.get("STATE", NormalizationMode.MEAN_STD)
+            self.normalization_mapping = {**self.normalization_mapping, "STATE": NormalizationMode.IDENTITY, "ENV": wrench_mode}
         if self.optimizer_backbone_lr is None:
             self.optimizer_backbone_lr = PRETRAINED_BACKBONE_LR if self.pretrained_backbone else self.optimizer_lr
         if self.optimizer_backbone_lr <= 0 or self.optimizer_lr <= 0:
@@ -314,7 +328,13 @@ class AcpUmiftConfig(PreTrainedConfig):
         return DiffuserSchedulerConfig(name=self.scheduler_name, num_warmup_steps=self.scheduler_warmup_steps)
 
     def validate_features(self) -> None:
-        """Check the dataset/env features against the contract; mismatches fail here, at construction."""
+        """Check the dataset/env features against the contract; mismatches fail here, at construction.
+
+        Also types the wrench window ENV (LeRobot reads any ``observation.*`` key as STATE), so that
+        the normalisation mapping standardises it and leaves ``observation.state`` alone.
+        """
+        if F.WRENCH_WINDOW_KEY in self.input_features:
+            self.input_features[F.WRENCH_WINDOW_KEY] = wrench_window_feature(self.input_features[F.WRENCH_WINDOW_KEY])
         needed = ["observation.state", F.RGB_KEY, F.DEPTH_KEY] + ([F.WRENCH_WINDOW_KEY] if self.uses_wrench else [])
         missing = [key for key in needed if key not in self.input_features]
         if "action" not in self.output_features:

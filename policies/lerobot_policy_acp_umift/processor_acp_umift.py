@@ -24,7 +24,7 @@ from lerobot.processor.normalize_processor import NormalizerProcessorStep, Unnor
 
 from lerobot_umift import features as UF
 
-from .configuration_acp_umift import AcpUmiftConfig
+from .configuration_acp_umift import AcpUmiftConfig, wrench_window_feature
 
 NORMALIZED_INPUTS = (UF.WRENCH_WINDOW_KEY,)
 
@@ -38,10 +38,11 @@ def make_acp_umift_pre_post_processors(
 ]:
     """Rename -> batch -> device -> normalise (wrench window); unnormalise (identity) -> cpu."""
     steps = make_default_policy_processor_steps(config, dataset_stats)
-    normalized = {k: ft for k, ft in config.input_features.items() if k in NORMALIZED_INPUTS}
-    # Only the normalised features' statistics are saved. ``lerobot-train --resume=true`` reloads this
-    # step with every input and output feature and the config's norm map (STATE: MEAN_STD); a feature
-    # without statistics passes through, so observation.state stays in physical units on resume too.
+    normalized = {k: wrench_window_feature(ft) for k, ft in config.input_features.items() if k in NORMALIZED_INPUTS}
+    # Only the normalised features' statistics are saved. ``lerobot-train`` reloads this step from a
+    # checkpoint with every input and output feature and the config's norm map, and, unless it resumes,
+    # with every dataset statistic: the map's STATE: IDENTITY keeps observation.state in physical units
+    # either way, and the wrench window, typed ENV, is standardised.
     normalized_stats = {k: v for k, v in (dataset_stats or {}).items() if k in NORMALIZED_INPUTS}
     normalize = NormalizerProcessorStep(features=normalized, norm_map=config.normalization_mapping, stats=normalized_stats)
     unnormalize = UnnormalizerProcessorStep(

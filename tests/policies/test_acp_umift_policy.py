@@ -699,3 +699,64 @@ def test_processors_reloaded_as_lerobot_train_resumes_leave_the_state_in_physica
     out = resumed(dict(obs))
     torch.testing.assert_close(out["observation.state"], obs["observation.state"], rtol=0, atol=0)
     torch.testing.assert_close(out[F.WRENCH_WINDOW_KEY], (obs[F.WRENCH_WINDOW_KEY] - 0.5) / 2.0, atol=1e-6, rtol=1e-6)
+
+
+def test_processors_reloaded_as_lerobot_train_fine_tunes_leave_the_state_in_physical_units(tmp_path):
+    """``lerobot-train --policy.path=CKPT`` (no resume) also hands the normaliser every dataset statistic.
+
+    With the state's statistics present, only the norm map can keep the pose raw: the wrench window is
+    typed ENV and standardised with the new dataset's statistics, observation.state is left alone.
+    """
+    from lerobot.processor import PolicyProcessorPipeline
+
+    from lerobot_policy_acp_umift import make_acp_umift_pre_post_processors
+
+    policy = _policy()
+    config = policy.config
+    assert config.input_features[F.WRENCH_WINDOW_KEY].type.name == "ENV"
+    saved = {F.WRENCH_WINDOW_KEY: {"mean": np.full(12, 0.5), "std": np.full(12, 2.0)}}
+    pre, _ = make_acp_umift_pre_post_processors(config, dataset_stats=saved)
+    pre.save_pretrained(tmp_path)
+    new_dataset_stats = {
+        F.WRENCH_WINDOW_KEY: {"mean": np.full(12, -1.0), "std": np.full(12, 4.0)},
+        "observation.state": {"mean": np.full(F.STATE_DIM, 3.0), "std": np.full(F.STATE_DIM, 7.0)},
+        "action": {"mean": np.full(21, 1.0), "std": np.full(21, 5.0)},
+    }
+    fine_tuned = PolicyProcessorPipeline.from_pretrained(
+        tmp_path,
+        config_filename="policy_preprocessor.json",
+        overrides={  # what lerobot_train passes with --policy.path and no --resume
+            "device_processor": {"device": "cpu"},
+            "normalizer_processor": {
+                "features": {**config.input_features, **config.output_features},
+                "norm_map": config.normalization_mapping,
+                "stats": new_dataset_stats,
+            },
+            "rename_observations_processor": {"rename_map": {}},
+        },
+    )
+    obs = _observation(make_batch(seed=5))
+    out = fine_tuned(dict(obs))
+    torch.testing.assert_close(out["observation.state"], obs["observation.state"], rtol=0, atol=0)
+    torch.testing.assert_close(out[F.WRENCH_WINDOW_KEY], (obs[F.WRENCH_WINDOW_KEY] + 1.0) / 4.0, atol=1e-6, rtol=1e-6)
+
+
+def test_a_config_saved_with_the_wrench_window_as_state_standardises_it_as_env(tmp_path):
+    """Checkpoints written before the ENV typing keep their behaviour when loaded or resumed."""
+    import json
+
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.configs.types import NormalizationMode
+
+    policy = _policy()
+    policy.config.save_pretrained(tmp_path)
+    path = tmp_path / "config.json"
+    saved = json.loads(path.read_text())
+    saved["normalization_mapping"] = {"VISUAL": "IDENTITY", "STATE": "MEAN_STD", "ACTION": "IDENTITY"}
+    saved["input_features"][F.WRENCH_WINDOW_KEY]["type"] = "STATE"
+    path.write_text(json.dumps(saved))
+    config = PreTrainedConfig.from_pretrained(tmp_path)
+    assert config.normalization_mapping["STATE"] is NormalizationMode.IDENTITY
+    assert config.normalization_mapping["ENV"] is NormalizationMode.MEAN_STD
+    config.validate_features()
+    assert config.input_features[F.WRENCH_WINDOW_KEY].type.name == "ENV"

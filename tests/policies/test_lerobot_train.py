@@ -115,6 +115,33 @@ def test_lerobot_train_dp_baseline_on_the_raw_position_dataset(datasets, tmp_pat
     assert float(action[0, 20]) == 0.0
 
 
+def test_lerobot_train_fine_tunes_a_checkpoint_with_the_pose_left_in_metres(datasets, acp_checkpoint, tmp_path):
+    """``--policy.path`` without ``--resume`` rebuilds the normaliser with every statistic of the dataset."""
+    out = tmp_path / "fine_tuned"
+    command = [
+        str(LEROBOT_TRAIN), f"--policy.path={acp_checkpoint}", "--policy.push_to_hub=false", "--policy.device=cpu",
+        "--dataset.repo_id=local/labelled", f"--dataset.root={datasets / 'labelled'}", "--steps=2", "--batch_size=2",
+        "--num_workers=0", "--save_freq=2", f"--output_dir={out}", "--wandb.enable=false",
+    ]
+    result = subprocess.run(command, env=_env(tmp_path), capture_output=True, text=True, timeout=240)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-5000:]
+    policy, pre, post = _load(out / "checkpoints" / "000002" / "pretrained_model")
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    sample = LeRobotDataset("local/labelled", root=datasets / "labelled")[10]
+    observation = {k: v for k, v in sample.items() if k.startswith("observation.") and k != F.WRENCH_BLOCK_KEY}
+    processed = pre(dict(observation))
+    torch.testing.assert_close(processed["observation.state"][0], observation["observation.state"], rtol=0, atol=0)
+    stats = LeRobotDataset("local/labelled", root=datasets / "labelled").meta.stats[F.WRENCH_WINDOW_KEY]
+    expected = (observation[F.WRENCH_WINDOW_KEY] - torch.as_tensor(stats["mean"]).float()) / (
+        torch.as_tensor(stats["std"]).float() + 1e-8
+    )
+    torch.testing.assert_close(processed[F.WRENCH_WINDOW_KEY].reshape(expected.shape), expected, atol=1e-4, rtol=1e-4)
+    policy.eval()
+    action = post(policy.select_action(processed))
+    assert action.shape == (1, F.ACP_ACTION_DIM) and torch.all(torch.isfinite(action))
+
+
 def test_lerobot_eval_runs_the_checkpoint_in_the_wiping_sim(acp_checkpoint, tmp_path):
     pytest.importorskip("lerobot_env_umift")
     out = tmp_path / "eval"
