@@ -196,11 +196,41 @@ def check_stiffness_labels_in_range(config: AcpUmiftConfig, low: np.ndarray, hig
             )
 
 
+def dataset_table_files(dataset_meta) -> list[Path]:
+    """The dataset's ``data/*/*.parquet`` tables, fetched from the Hub where only its metadata is local.
+
+    ``--dataset.streaming=true`` keeps nothing but ``meta/`` on disk; the action and pose-history
+    bounds need every frame's action and state, so the tables (no videos) are downloaded once into
+    the Hugging Face cache. Raises, naming the fix, where neither is possible: without the tables
+    the policy would normalise with placeholder bounds, far wider than any demonstration's chunks.
+    """
+    root = Path(getattr(dataset_meta, "root", ""))
+    files = sorted((root / "data").glob("*/*.parquet"))
+    repo_id = getattr(dataset_meta, "repo_id", None)
+    if files or not repo_id:
+        return files
+    from huggingface_hub import snapshot_download
+
+    pattern = "data/*/*.parquet"
+    try:
+        path = snapshot_download(repo_id, repo_type="dataset", revision=getattr(dataset_meta, "revision", None), allow_patterns=[pattern])
+    except Exception as error:  # offline, unknown repo, no access: all end here, with the cause
+        raise ValueError(
+            f"acp_umift takes its action and pose-history bounds from the dataset's frames, but {root / 'data'} holds "
+            f"no {pattern} and they could not be fetched from the Hub for {repo_id!r} ({type(error).__name__}: {error}). "
+            f"Download them (`huggingface-cli download --repo-type dataset {repo_id} --include '{pattern}'`, online), "
+            "or point --dataset.root at a full local copy"
+        ) from None
+    files = sorted((Path(path) / "data").glob("*/*.parquet"))
+    if not files:
+        raise ValueError(f"the Hub dataset {repo_id!r} has no {pattern}: is it a LeRobot v3 dataset?")
+    return files
+
+
 def _read_dataset_columns(dataset_meta) -> dict[str, np.ndarray] | None:
     import pandas as pd
 
-    root = Path(getattr(dataset_meta, "root", ""))
-    files = sorted((root / "data").glob("*/*.parquet"))
+    files = dataset_table_files(dataset_meta)
     if not files:
         return None
     columns = ["action", OBS_STATE, "episode_index", "frame_index"]

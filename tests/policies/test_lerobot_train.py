@@ -254,3 +254,57 @@ def test_probe_encoder_reads_the_motion_out_of_every_feature_set(datasets, acp_c
     assert printed[-len(report.lines()):] == report.lines()
     with pytest.raises(ValueError, match="first_frames and ahead_steps must be >= 1"):
         encoder_readout(acp_checkpoint, "local/labelled", datasets / "labelled", ahead_steps=0)
+
+
+def _meta_only_copy(datasets, tmp_path):
+    """What --dataset.streaming=true keeps on disk: the metadata, no data/ tables."""
+    import shutil
+
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+
+    shutil.copytree(datasets / "labelled" / "meta", tmp_path / "streamed" / "meta")
+    return LeRobotDatasetMetadata("local/labelled", root=tmp_path / "streamed")
+
+
+def test_a_streamed_dataset_fetches_its_tables_for_the_bounds(datasets, tmp_path, monkeypatch):
+    import shutil
+
+    import huggingface_hub
+    from acp_helpers import tiny_config
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+
+    from lerobot_policy_acp_umift import AcpUmiftPolicy
+
+    full = AcpUmiftPolicy(tiny_config(), dataset_meta=LeRobotDatasetMetadata("local/labelled", root=datasets / "labelled"))
+    asked = []
+
+    def hub_with_the_tables(repo_id, repo_type=None, revision=None, allow_patterns=None, **kwargs):
+        asked.append((repo_id, repo_type, allow_patterns))
+        snapshot = tmp_path / "hub_snapshot"
+        shutil.copytree(datasets / "labelled" / "data", snapshot / "data")
+        return str(snapshot)
+
+    monkeypatch.setattr(huggingface_hub, "snapshot_download", hub_with_the_tables)
+    streamed = AcpUmiftPolicy(tiny_config(), dataset_meta=_meta_only_copy(datasets, tmp_path))
+    assert asked == [("local/labelled", "dataset", ["data/*/*.parquet"])]
+    for name in ("action_normalizer", "pose_history_normalizer"):
+        for bound in ("low", "high"):
+            expected = getattr(getattr(full.model, name), bound)
+            torch.testing.assert_close(getattr(getattr(streamed.model, name), bound), expected)
+    # and they are the dataset's, not the placeholders (a 0.3 m position range)
+    assert float(streamed.model.action_normalizer.high[0] - streamed.model.action_normalizer.low[0]) < 0.3
+
+
+def test_a_streamed_dataset_whose_tables_cannot_be_fetched_names_the_fix(datasets, tmp_path, monkeypatch):
+    import huggingface_hub
+    from acp_helpers import tiny_config
+    from huggingface_hub.errors import LocalEntryNotFoundError
+
+    from lerobot_policy_acp_umift import AcpUmiftPolicy
+
+    def offline_hub(*args, **kwargs):
+        raise LocalEntryNotFoundError("HF_HUB_OFFLINE is set")
+
+    monkeypatch.setattr(huggingface_hub, "snapshot_download", offline_hub)
+    with pytest.raises(ValueError, match=r"huggingface-cli download --repo-type dataset local/labelled --include 'data/\*/\*.parquet'"):
+        AcpUmiftPolicy(tiny_config(), dataset_meta=_meta_only_copy(datasets, tmp_path))
