@@ -9,6 +9,7 @@ relative quantities.
 
 from __future__ import annotations
 
+import contextvars
 import copy
 import logging
 from collections import deque
@@ -33,6 +34,9 @@ from .ema import update_average
 from .pose_ops import dataset_action_to_model, model_action_to_absolute, pose9_to_matrix, relative_pose9
 
 logger = logging.getLogger(__name__)
+
+# Set while AcpUmiftPolicy.from_pretrained builds the model it then fills with a checkpoint's weights.
+_LOADING_CHECKPOINT: contextvars.ContextVar[bool] = contextvars.ContextVar("acp_umift_loading_checkpoint", default=False)
 
 OBS_KEYS = (OBS_STATE, UF.RGB_KEY, UF.DEPTH_KEY, UF.WRENCH_WINDOW_KEY)
 FEATURE_NORM_EPS = 1e-8  # variance floor of the image-feature BatchNorm (std 1e-4 in image units)
@@ -257,11 +261,14 @@ class ImageEncoder(nn.Module):
             kwargs.update(features_only=True, out_indices=(config.vision_feature_stage,))
         else:
             kwargs["num_classes"] = 0
+        # A checkpoint being loaded overwrites every weight: downloading the pretrained ones first would
+        # only make an offline machine (the robot's computer) unable to load it.
+        pretrained = config.pretrained_backbone and not _LOADING_CHECKPOINT.get()
         try:
-            self.backbone = timm.create_model(config.vision_backbone, pretrained=config.pretrained_backbone, **kwargs)
+            self.backbone = timm.create_model(config.vision_backbone, pretrained=pretrained, **kwargs)
         except Exception as error:  # download or name failure: say how to run offline
             raise RuntimeError(
-                f"could not create timm backbone {config.vision_backbone!r} (pretrained={config.pretrained_backbone}, "
+                f"could not create timm backbone {config.vision_backbone!r} (pretrained={pretrained}, "
                 f"vision_pool={config.vision_pool!r}): {error}. Offline, pass --policy.pretrained_backbone=false; "
                 "see timm.list_models() for names; --policy.vision_pool=spatial_softmax needs a backbone with "
                 "features_only support (e.g. test_convnext, resnet18)."
@@ -545,6 +552,15 @@ class AcpUmiftPolicy(PreTrainedPolicy):
 
     config_class = AcpUmiftConfig
     name = "acp_umift"
+
+    @classmethod
+    def from_pretrained(cls, pretrained_name_or_path, *args, **kwargs):
+        """LeRobot's loader, with the backbones built untrained: the checkpoint holds their weights."""
+        token = _LOADING_CHECKPOINT.set(True)
+        try:
+            return super().from_pretrained(pretrained_name_or_path, *args, **kwargs)
+        finally:
+            _LOADING_CHECKPOINT.reset(token)
 
     def __init__(self, config: AcpUmiftConfig, dataset_stats=None, dataset_meta=None, **kwargs):
         super().__init__(config)

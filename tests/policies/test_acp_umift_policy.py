@@ -760,3 +760,34 @@ def test_a_config_saved_with_the_wrench_window_as_state_standardises_it_as_env(t
     assert config.normalization_mapping["ENV"] is NormalizationMode.MEAN_STD
     config.validate_features()
     assert config.input_features[F.WRENCH_WINDOW_KEY].type.name == "ENV"
+
+
+def test_a_checkpoint_with_a_pretrained_backbone_loads_offline_without_fetching_it(tmp_path, monkeypatch):
+    """The checkpoint holds the backbone's weights: loading it (eval, deploy, fine-tune) must not download them."""
+    import json
+
+    import timm
+
+    from lerobot_policy_acp_umift import AcpUmiftPolicy
+
+    policy = _policy()
+    policy.save_pretrained(tmp_path)
+    saved = json.loads((tmp_path / "config.json").read_text())
+    saved["pretrained_backbone"] = True  # as a paper-size training from the CLIP weights saves it
+    (tmp_path / "config.json").write_text(json.dumps(saved))
+    create_model, asked = timm.create_model, []
+
+    def offline_timm(name, pretrained=False, **kwargs):
+        asked.append(pretrained)
+        if pretrained:
+            raise OSError("offline: the pretrained weights cannot be downloaded")
+        return create_model(name, pretrained=False, **kwargs)
+
+    monkeypatch.setattr(timm, "create_model", offline_timm)
+    loaded = AcpUmiftPolicy.from_pretrained(tmp_path)
+    assert asked and not any(asked)
+    for name, weight in policy.model.state_dict().items():
+        torch.testing.assert_close(loaded.model.state_dict()[name], weight, rtol=0, atol=0)
+    # A new policy from that config still starts from the pretrained weights, and says how to go offline.
+    with pytest.raises(RuntimeError, match="pass --policy.pretrained_backbone=false"):
+        AcpUmiftPolicy(loaded.config)
