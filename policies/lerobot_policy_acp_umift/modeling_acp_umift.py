@@ -39,6 +39,8 @@ logger = logging.getLogger(__name__)
 _LOADING_CHECKPOINT: contextvars.ContextVar[bool] = contextvars.ContextVar("acp_umift_loading_checkpoint", default=False)
 
 OBS_KEYS = (OBS_STATE, UF.RGB_KEY, UF.DEPTH_KEY, UF.WRENCH_WINDOW_KEY)
+# Range of the farthest depth pixel of any view, in metres: beyond it the depth unit is wrong.
+PLAUSIBLE_FARTHEST_DEPTH_M = (0.02, 100.0)
 FEATURE_NORM_EPS = 1e-8  # variance floor of the image-feature BatchNorm (std 1e-4 in image units)
 # Smallest normalisation range per kind of dimension, so a constant label (e.g. stiffness always
 # k_max in a free-space dataset) does not blow up.
@@ -446,8 +448,23 @@ class AcpUmiftModel(nn.Module):
         return list(self.rgb_encoder.parameters()) + list(self.depth_encoder.parameters())
 
     def depth_to_image(self, depth: Tensor) -> Tensor:
-        """(N, 1, H, W) depth in the dataset's unit -> (N, 3, H, W) in [0, 1], clipped at ``depth_clip_m``."""
+        """(N, 1, H, W) depth in the dataset's unit -> (N, 3, H, W) in [0, 1], clipped at ``depth_clip_m``.
+
+        Raises where the farthest pixel is implausible in ``depth_unit`` (a view in metres read as
+        millimetres is all within 2 cm, one in millimetres read as metres reaches past 100 m): the
+        clip would turn either into a blank image without a word.
+        """
         metres = depth * self.depth_scale_to_m
+        peak = float(metres.amax()) if metres.numel() else 0.0
+        low, high = PLAUSIBLE_FARTHEST_DEPTH_M
+        if peak > 0.0 and not low <= peak <= high:
+            unit = self.config.depth_unit
+            other = "m" if unit == "mm" else "mm"
+            raise ValueError(
+                f"the depth images' farthest pixel is {peak:g} m read as {unit}, which no camera view is: the depth "
+                f"arrives in {other}. Set --policy.depth_unit={other}, or read the dataset in {unit} "
+                f"(--dataset.depth_output_unit={unit}; LeRobot decodes depth to mm by default)"
+            )
         scaled = metres.clamp(0.0, self.config.depth_clip_m) / self.config.depth_clip_m
         return scaled.expand(-1, 3, -1, -1)
 

@@ -791,3 +791,18 @@ def test_a_checkpoint_with_a_pretrained_backbone_loads_offline_without_fetching_
     # A new policy from that config still starts from the pretrained weights, and says how to go offline.
     with pytest.raises(RuntimeError, match="pass --policy.pretrained_backbone=false"):
         AcpUmiftPolicy(loaded.config)
+
+
+def test_depth_in_the_wrong_unit_is_refused_naming_the_flag():
+    model = _policy().model
+    in_mm = torch.full((2, 1, 8, 8), 350.0)
+    in_mm[0, 0, 0, 0] = 1200.0
+    image = model.depth_to_image(in_mm)
+    assert float(image.min()) == pytest.approx(0.7) and float(image.max()) == 1.0  # 0.35 m of a 0.5 m clip
+    assert float(model.depth_to_image(torch.zeros(1, 1, 8, 8)).max()) == 0.0  # a missing depth map stays blank
+    with pytest.raises(ValueError, match=r"arrives in m\. Set --policy.depth_unit=m\b"):
+        model.depth_to_image(in_mm / 1000.0)
+    metres = _policy(depth_unit="m").model
+    torch.testing.assert_close(metres.depth_to_image(in_mm / 1000.0), image)
+    with pytest.raises(ValueError, match=r"arrives in mm\. Set --policy.depth_unit=mm\b"):
+        metres.depth_to_image(in_mm)
