@@ -6,7 +6,7 @@
 # when its output exists, so rerunning resumes. Uses a GPU when one is present.
 #
 #   bash examples/reproduce_sim.sh                                    # paper scale (GPU: days on a CPU)
-#   EPISODES=30 STEPS=600 bash examples/reproduce_sim.sh              # the CPU smoke scale of docs/results.md
+#   EPISODES=30 STEPS=1000 bash examples/reproduce_sim.sh             # the CPU scale of docs/results.md run A
 #
 # Scale knobs (environment variables): TASKS, EPISODES (demos per task; default the paper's counts),
 # WILD_EPISODES (diverse-scene skewering demos; default EPISODES, else the paper's 630), STEPS (training steps per policy),
