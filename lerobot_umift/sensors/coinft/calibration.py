@@ -32,6 +32,8 @@ from lerobot_umift.sensors.coinft.framing import CHANNELS_PER_SENSOR
 LAYER_SIZES: tuple[int, ...] = (12, 128, 64, 36, 24, 12, 6)  # SPEC 2
 WRENCH_AXES: tuple[str, ...] = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
 WRENCH_DIM = len(WRENCH_AXES)
+# the tared capacitance counts' column names in CSVs (the calibration's input)
+COUNT_COLUMNS: tuple[str, ...] = tuple(f"C{i}" for i in range(1, CHANNELS_PER_SENSOR + 1))
 
 if TYPE_CHECKING:
     from lerobot_umift.sensors.coinft.mlp import CoinFTMLP
@@ -265,8 +267,16 @@ def _mlp_from_onnx(onnx_path: Path) -> tuple[list[np.ndarray], list[np.ndarray]]
     inits = {t.name: numpy_helper.to_array(t) for t in model.graph.initializer}
     weights: list[np.ndarray] = []
     biases: list[np.ndarray] = []
+    relus_after: list[int] = []  # ReLUs that follow each layer (calibrate() applies one after every hidden layer)
     for node in model.graph.node:
         op = node.op_type
+        if op == "Relu":
+            if not weights or len(weights) != len(biases):
+                raise CoinFTCalibrationError(f"{onnx_path}: Relu '{node.name}' does not follow a layer of a plain MLP")
+            relus_after[len(weights) - 1] += 1
+            continue
+        if op in ("MatMul", "Gemm"):
+            relus_after.append(0)
         if op == "MatMul":
             w = inits.get(node.input[1])
             if w is None or len(weights) != len(biases):
@@ -284,10 +294,15 @@ def _mlp_from_onnx(onnx_path: Path) -> tuple[list[np.ndarray], list[np.ndarray]]
             w = inits[node.input[1]]
             weights.append(w.T if attrs.get("transB", 0) else w)
             biases.append(inits[node.input[2]] if len(node.input) > 2 else np.zeros(weights[-1].shape[1], np.float32))
-        elif op not in ("Relu", "Identity"):
+        elif op != "Identity":
             raise CoinFTCalibrationError(f"{onnx_path}: unexpected operator {op}; a CoinFT calibration is a plain ReLU MLP")
     if not weights:
         raise CoinFTCalibrationError(f"{onnx_path}: no MLP layer found")
+    if relus_after != [1] * (len(weights) - 1) + [0]:
+        raise CoinFTCalibrationError(
+            f"{onnx_path}: ReLUs after the layers {relus_after}, expected one after each hidden layer and none after "
+            "the output: this is not the SPEC 2 ReLU MLP, and would not give the file's own outputs"
+        )
     return weights, biases
 
 

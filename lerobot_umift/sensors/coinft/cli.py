@@ -79,6 +79,9 @@ def _add_port_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--moving-average", type=int, default=1, help="moving-average window in samples (1 = off; public: 10)")
     parser.add_argument("--no-start", action="store_true", help="do not send 's'/'i' (the device streams on its own)")
+    parser.add_argument(
+        "--buffer-samples", type=int, default=None, help="reader ring buffer in samples (default: 10 s at 360 Hz)"
+    )
 
 
 def _make_reader(args: argparse.Namespace):
@@ -96,6 +99,7 @@ def _make_reader(args: argparse.Namespace):
         tare_skip_samples=args.tare_skip_samples,
         moving_average_samples=args.moving_average,
         send_start=not args.no_start,
+        **({} if args.buffer_samples is None else {"buffer_samples": args.buffer_samples}),
     )
     return CoinFTReader(config)
 
@@ -178,6 +182,9 @@ def run_record(args: argparse.Namespace) -> int:
         f"wrote {summary.samples} samples per finger ({summary.rate_hz:.1f} Hz, {summary.dropped_frames} dropped frames) "
         f"to {Path(summary.directory) / 'coinft_<finger>.csv'}"
     )
+    if summary.missed_samples:
+        print(f"error: recording incomplete, {summary.samples} samples kept: {summary.error}", file=sys.stderr)
+        return 1
     if summary.error:
         print(f"error: recording ended early, {summary.samples} samples kept: {summary.error}", file=sys.stderr)
         return 1

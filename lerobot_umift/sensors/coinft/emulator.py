@@ -88,6 +88,7 @@ class EmulatedCoinFT:
         self.port = os.ttyname(self._slave)
         self.commands: list[str] = []
         self.sent_frames: list[np.ndarray] = []  # intact frames, in wire order
+        self.sent_times: list[float] = []  # time.monotonic() when each intact frame was written
         self.frames_attempted = 0
         self.overflow_frames = 0  # frames the host did not read fast enough for (pty full)
         self.hung_up = threading.Event()
@@ -183,6 +184,7 @@ class EmulatedCoinFT:
         elif self._write(data):
             with self._lock:
                 self.sent_frames.append(counts)
+                self.sent_times.append(time.monotonic())
         else:
             self.overflow_frames += 1
         if self.garbage_every and i % self.garbage_every == self.garbage_every - 1:

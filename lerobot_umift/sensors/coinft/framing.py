@@ -9,18 +9,15 @@ Three wire formats exist (SPEC 2 and the public Teensy bridge):
 - ``single`` (the older per-sensor framing, also what each CoinFT sends the Teensy): ``0x02``,
   12 little-endian uint16, ``0x03``; 26 bytes per frame.
 
-Neither format has a checksum, so what makes a frame trustworthy is its structure:
-
-- ``single``: a frame is accepted when its ``0x02`` header and ``0x03`` trailer sit 25 bytes
-  apart. It is delivered as soon as its last byte arrives.
-- ``dual`` and ``teensy-single``: the header is the only marker, and ``0x00 0x00`` is also a
-  legal payload (a count of 0, or 256 followed by a low byte of 0). A frame is therefore
-  accepted only when the NEXT frame's header follows exactly one frame length (50 or 26 bytes)
-  after its own header. Trade-off: the newest frame is
-  held back for one frame period (2.8 ms at 360 Hz), and the last frame before a stretch of
-  garbage, an idle command or a hang-up is discarded (nothing proves it complete); in exchange
-  a torn frame (header, then fewer than 48 bytes, then the next frame) is never delivered as a
-  corrupt sample.
+Neither format has a checksum, and every marker byte is also a legal payload byte (``0x00 0x00``
+is a count of 0, or 256 followed by a low byte of 0; ``0x02`` and ``0x03`` are the high byte of
+counts 512..1023). What makes a frame trustworthy is therefore its structure: a frame is accepted
+only when the NEXT frame's header follows exactly one frame length (50 or 26 bytes) after its
+own header (and, for ``single``, its ``0x03`` trailer sits 25 bytes after its ``0x02``).
+Trade-off: the newest frame is held back for one frame period (2.8 ms at 360 Hz), and the last
+frame before a stretch of garbage, an idle command or a hang-up is discarded (nothing proves it
+complete); in exchange a torn frame (a header, then fewer bytes than a frame, then the next
+frame) is not delivered as a corrupt sample.
 
 The scan is leftmost-first: after garbage the parser tries each header candidate in order and
 skips one byte past a rejected one, so it never jumps over the start of a real frame.
@@ -28,14 +25,12 @@ skips one byte past a rejected one, so it never jumps over the start of a real f
 Guarantee (tested with hypothesis in ``tests/sensors/coinft/test_framing.py``). Split the
 byte stream into intact frames and noise (anything else: garbage, torn frames). Call a byte
 position *exposed* unless it lies strictly inside an intact frame that the parser accepts
-(``single``: any intact frame; the ``0x00 0x00`` framings: an intact frame followed by
-``0x00 0x00``). Call the stream *unforged* when no exposed position other than an intact
-frame's first byte starts a valid-looking frame (``single``: ``0x02`` there and ``0x03`` 25
-bytes later; the others: ``0x00 0x00`` there and one frame length later). For every unforged
-stream, however it is split into ``feed`` calls, the parser returns exactly the intact frames
-(``single``: all of them; the others: all that are followed by ``0x00 0x00``), byte for byte
-and in order, and nothing
-else. For any stream at all it never raises, and every byte fed is accounted for:
+(an intact frame followed by a header: ``0x02``, or ``0x00 0x00``). Call the stream *unforged*
+when no exposed position other than an intact frame's first byte starts a valid-looking
+frame (a header there and one frame length later; for ``single`` also ``0x03`` 25 bytes
+later). For every unforged stream, however it is split into ``feed`` calls, the parser
+returns exactly the intact frames that are followed by a header, byte for byte and in order,
+and nothing else. For any stream at all it never raises, and every byte fed is accounted for:
 ``frame_bytes * frames + dropped_bytes + pending_bytes == bytes_in``.
 """
 
@@ -134,10 +129,7 @@ class FrameParser:
         self.stats.bytes_in += len(data)
         buffer = self._buffer
         buffer += data
-        if self.framing.header_only:
-            payloads, consumed = self._scan_header_only(buffer)
-        else:
-            payloads, consumed = self._scan_single(buffer)
+        payloads, consumed = self._scan(buffer)
         del buffer[:consumed]
         counts = np.frombuffer(b"".join(payloads), dtype="<u2")
         return counts.astype(np.uint16).reshape(-1, self.framing.sensors, CHANNELS_PER_SENSOR)
@@ -163,47 +155,31 @@ class FrameParser:
         self._book_dropped_run()
         self.stats.frames += 1
 
-    def _scan_header_only(self, buffer: bytearray) -> tuple[list[bytes], int]:
+    def _scan(self, buffer: bytearray) -> tuple[list[bytes], int]:
+        """Accept each frame whose structure is whole and whose successor's header follows it."""
         payloads: list[bytes] = []
         size = len(buffer)
         frame = self.framing.frame_bytes
+        header = _DUAL_HEADER if self.framing.header_only else _SINGLE_HEADER
+        trailer = 0 if self.framing.header_only else 1
         pos = 0
         while True:
-            start = buffer.find(_DUAL_HEADER, pos)
+            start = buffer.find(header, pos)
             if start < 0:
-                # A trailing 0x00 may be the first half of the next header: keep it.
-                keep_from = size - 1 if size > pos and buffer[size - 1] == 0 else size
+                # A trailing 0x00 may be the first half of the next ``0x00 0x00`` header: keep it.
+                partial = self.framing.header_only and size > pos and buffer[size - 1] == 0
+                keep_from = size - 1 if partial else size
                 self._drop(keep_from - pos)
                 return payloads, keep_from
             self._drop(start - pos)
             pos = start
-            if size < start + frame + 2:
+            if size < start + frame + len(header):
                 return payloads, pos
-            if buffer[start + frame] == 0 and buffer[start + frame + 1] == 0:
-                payloads.append(bytes(buffer[start + 2 : start + frame]))
+            whole = not trailer or buffer[start + frame - 1] == _SINGLE_TRAILER
+            if whole and buffer[start + frame : start + frame + len(header)] == header:
+                payloads.append(bytes(buffer[start + len(header) : start + frame - trailer]))
                 self._accept()
                 pos = start + frame
-            else:
-                self._drop(1)
-                pos = start + 1
-
-    def _scan_single(self, buffer: bytearray) -> tuple[list[bytes], int]:
-        payloads: list[bytes] = []
-        size = len(buffer)
-        pos = 0
-        while True:
-            start = buffer.find(_SINGLE_HEADER, pos)
-            if start < 0:
-                self._drop(size - pos)
-                return payloads, size
-            self._drop(start - pos)
-            pos = start
-            if size < start + 26:
-                return payloads, pos
-            if buffer[start + 25] == _SINGLE_TRAILER:
-                payloads.append(bytes(buffer[start + 1 : start + 25]))
-                self._accept()
-                pos = start + 26
             else:
                 self._drop(1)
                 pos = start + 1

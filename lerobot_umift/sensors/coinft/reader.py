@@ -39,6 +39,8 @@ from lerobot_umift.sensors.coinft.processing import TARE_SAMPLES, TARE_SKIP_SAMP
 DEFAULT_FRAME_TIMEOUT_S = 0.4
 COMMAND_START = "s"
 COMMAND_IDLE = "i"
+# how long start() waits after idling a device before flushing what it sent (frames take 2.8 ms)
+IDLE_SETTLE_S = 0.02
 COMMAND_TARE = "t"
 MIN_STAMP_STEP_S = 1e-5
 """The least gap between two stamps: a late burst's back-spread stamps are pushed past the previous
@@ -275,11 +277,22 @@ class CoinFTReader:
         return self._read_loop.running
 
     def start(self) -> CoinFTReader:
-        """Open the port, send ``s`` and start the reader thread; raises :class:`CoinFTPortError` at once."""
+        """Open the port, send ``i`` then ``s`` (a stream that starts at a frame boundary) and start the reader thread.
+
+        Raises :class:`CoinFTPortError` at once when the port cannot be opened. With ``send_start=False``
+        nothing is sent: the device streams on its own.
+        """
         if self.running:
             return self
         self._serial = self._open_port(self.config.port)
         self._error = None
+        if self.config.send_start:
+            # A device left streaming (a crashed process, a reconnect) would be picked up mid-frame, where
+            # the header-only framings can lock onto a false alignment: idle it first, so that after the
+            # flush below its stream starts at a frame boundary.
+            with contextlib.suppress(Exception):
+                self._serial.write(COMMAND_IDLE.encode())
+            time.sleep(IDLE_SETTLE_S)
         # Stale bytes from before we listened; some adapters cannot flush, which is harmless.
         with contextlib.suppress(Exception):
             self._serial.reset_input_buffer()
@@ -293,8 +306,9 @@ class CoinFTReader:
     def stop(self) -> None:
         """Send ``i``, stop the thread and close the port; safe to call twice or after a failure."""
         self._read_loop.request_stop()
-        if self._serial is not None and self.config.send_start and self._error is None:
-            # The device may already be gone; stopping must not fail.
+        if self._serial is not None and self.config.send_start:
+            # Also after a failure (a wrong framing leaves the device streaming); the device may already
+            # be gone, and stopping must not fail.
             with contextlib.suppress(Exception):
                 self._serial.write(COMMAND_IDLE.encode())  # bounded by write_timeout; no flush (tcdrain has none)
         self._read_loop.join()
@@ -532,7 +546,10 @@ class CoinFTReader:
 
     def _ingest(self, raw: np.ndarray, now: float) -> None:
         n = len(raw)
-        t = arrival_stamps(now, n, 1.0 / self.config.sample_rate_hz, self._last_stamp)
+        period = 1.0 / self.config.sample_rate_hz
+        # The parser releases a frame when the next frame's header proves it whole, one period after
+        # its own last byte: stamp it when it was complete, not when its successor began.
+        t = arrival_stamps(now - period, n, period, self._last_stamp)
         self._last_stamp = float(t[-1])
         self._last_frame_t = now
         raw_f = raw.astype(np.float64)

@@ -22,10 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_umift.sensors.coinft.calibration import WRENCH_AXES
+from lerobot_umift.sensors.coinft.calibration import COUNT_COLUMNS, WRENCH_AXES
 from lerobot_umift.sensors.coinft.errors import CoinFTError
 from lerobot_umift.sensors.coinft.reader import CoinFTReader, CoinFTSamples
-from lerobot_umift.sensors.coinft.training import COUNT_COLUMNS
 
 CSV_COLUMNS: tuple[str, ...] = ("timestamp",) + WRENCH_AXES + COUNT_COLUMNS
 META_NAME = "coinft_meta.json"
@@ -121,7 +120,12 @@ def refuse_earlier_recording(directory: str | Path) -> None:
 
 @dataclass
 class RecordingSummary:
-    """What a recording wrote and how the link behaved."""
+    """What a recording wrote and how the link behaved.
+
+    ``missed_samples`` counts samples per finger the reader received but that left its ring buffer
+    before the recorder copied them (the recording loop stalled for longer than the ring holds):
+    they are not in the CSVs, and the recording is reported as incomplete.
+    """
 
     directory: str
     samples: int
@@ -130,6 +134,7 @@ class RecordingSummary:
     dropped_frames: int
     dropped_bytes: int
     error: str | None = None
+    missed_samples: int = 0
 
 
 def record(
@@ -151,10 +156,11 @@ def record(
     first_t = last_t = None
     error: str | None = None
     interrupted = False
-    total = 0
+    total = missed = 0
 
     def write(samples: CoinFTSamples) -> None:
-        nonlocal first_t, last_t, total
+        nonlocal first_t, last_t, total, missed
+        missed += samples.missed
         keep = ~np.isnan(samples.counts_tared[:, 0, 0])
         if not keep.any():
             return
@@ -181,14 +187,21 @@ def record(
             writer.close()
     stats = reader.stats()
     span = (last_t - first_t) if first_t is not None and last_t is not None else 0.0
+    if missed and error is None:
+        error = (
+            f"{missed} samples per finger were lost: the recorder fell more than the reader's ring of "
+            f"{reader.config.buffer_samples} samples behind (a stalled disk or CPU); record to a faster disk or "
+            "raise --buffer-samples"
+        )
     summary = RecordingSummary(
         directory=str(directory),
         samples=total,
         duration_s=float(span),
-        rate_hz=float((total - 1) / span) if span > 0 else 0.0,
+        rate_hz=float((total + missed - 1) / span) if span > 0 else 0.0,  # the device's rate, gaps included
         dropped_frames=stats.dropped_frames,
         dropped_bytes=stats.dropped_bytes,
         error=error,
+        missed_samples=missed,
     )
     tare = reader.tare
     meta = {

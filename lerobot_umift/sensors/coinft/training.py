@@ -12,6 +12,7 @@ import numpy as np
 import torch
 
 from lerobot_umift.sensors.coinft.calibration import (
+    COUNT_COLUMNS,
     LAYER_SIZES,
     WRENCH_AXES,
     CoinFTCalibration,
@@ -21,7 +22,6 @@ from lerobot_umift.sensors.coinft.calibration import (
 from lerobot_umift.sensors.coinft.framing import CHANNELS_PER_SENSOR
 from lerobot_umift.sensors.coinft.mlp import CoinFTMLP
 
-COUNT_COLUMNS: tuple[str, ...] = tuple(f"C{i}" for i in range(1, CHANNELS_PER_SENSOR + 1))
 # Some tools write torques as Tx/Ty/Tz; they mean the same axes as Mx/My/Mz.
 _AXIS_ALIASES = {"tx": "mx", "ty": "my", "tz": "mz"}
 

@@ -17,12 +17,15 @@ A phone export folder holds (file names are matched loosely; the first match win
 from __future__ import annotations
 
 import json
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png")
+
+logger = logging.getLogger(__name__)
 
 
 class PhoneExportError(ValueError):
@@ -75,6 +78,12 @@ def _times(folder: Path, name: str, pose_data: dict, key: str, count: int, pose_
     elif key in pose_data:
         times = np.asarray(pose_data[key], dtype=float)
     elif count == len(pose_times):
+        # SPEC 3 aligns streams by timestamp, never by index: this export states no times for the frames,
+        # so they are taken as the poses' only because the counts agree. Say so.
+        logger.warning(
+            "%s: no %s times (%s_times.json or %s in the pose JSON): taking the pose times, as the counts agree (%d)",
+            folder, name, name, key, count,
+        )
         times = pose_times.copy()
     else:
         raise PhoneExportError(
@@ -156,6 +165,11 @@ def read_phone_export(folder: str | Path, depth_size_hw: tuple[int, int] = (240,
     if (folder / "depth.npz").exists():
         with np.load(folder / "depth.npz", allow_pickle=False) as archive:
             depth, depth_times = archive["depth_m"].astype(np.float32), archive["times"].astype(float)
+        if len(depth_times) != len(depth):
+            raise PhoneExportError(
+                f"{folder}/depth.npz holds {len(depth)} depth frames but {len(depth_times)} times: export it again "
+                "with one time per frame"
+            )
     else:
         depth = _read_depth_frames(folder, depth_size_hw)
         if depth is None:

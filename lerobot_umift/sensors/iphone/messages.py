@@ -127,9 +127,15 @@ def decode_rgb(payload, limits: MessageLimits) -> tuple[np.ndarray, float | None
     text, stamp = _field(payload, "image")
     data = _b64(text, limits)
     expected_raw = limits.rgb_height * limits.rgb_width * 3
-    if len(data) == expected_raw:
-        return np.frombuffer(data, dtype=np.uint8).reshape(limits.rgb_height, limits.rgb_width, 3).copy(), stamp
     size = encoded_image_size(data)
+    if len(data) == expected_raw:
+        # Raw pixels, unless they are a JPEG or PNG that happens to be as long (raw pixels can start with a
+        # JPEG's two magic bytes too: only a successful decode decides)
+        if size is not None and 0 < size[0] * size[1] <= limits.max_image_pixels:
+            bgr = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
+            if bgr is not None and bgr.shape[:2] == size:
+                return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), stamp
+        return np.frombuffer(data, dtype=np.uint8).reshape(limits.rgb_height, limits.rgb_width, 3).copy(), stamp
     if size is None:
         raise MessageError(f"rgb payload is neither JPEG, PNG nor {expected_raw} raw RGB bytes ({len(data)} bytes)")
     height, width = size
@@ -173,8 +179,12 @@ def decode_pose(payload, limits: MessageLimits) -> tuple[np.ndarray, float | Non
     if not np.all(np.isfinite(matrix)):
         raise MessageError("pose 'transform' holds NaN or infinity")
     rotation = matrix[:3, :3]
-    if not (np.allclose(matrix[3], [0, 0, 0, 1], atol=1e-4) and np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-3)):
-        raise MessageError("pose 'transform' is not a rigid transform (row-major; last row 0 0 0 1, orthonormal rotation)")
+    orthonormal = np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-3)
+    if not (np.allclose(matrix[3], [0, 0, 0, 1], atol=1e-4) and orthonormal and np.linalg.det(rotation) > 0):
+        raise MessageError(
+            "pose 'transform' is not a rigid transform (row-major; last row 0 0 0 1, a rotation: orthonormal with "
+            "determinant +1, not a reflection)"
+        )
     return matrix, _timestamp(payload)
 
 

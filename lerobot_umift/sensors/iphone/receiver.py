@@ -127,6 +127,7 @@ class PhoneReceiver:
         if self._thread is not None:
             return self
         self._ready.clear()
+        self._start_error = None  # a retry after a failed start must not report the old failure
         self._thread = threading.Thread(target=self._serve, name="umift-phone-receiver", daemon=True)
         self._thread.start()
         if not self._ready.wait(self.config.start_timeout_s):

@@ -152,3 +152,51 @@ def test_wrong_shapes_are_named(tmp_path, public_calibration_dir):
 def test_calibrate_rejects_wrong_channel_count():
     with pytest.raises(ValueError, match="12 channels"):
         _random_calibration().calibrate(np.zeros((3, 11)))
+
+
+def _mlp_onnx(path, relu_after: list[bool]) -> None:
+    """A MatMul+Add MLP of LAYER_SIZES with a Relu after the layers marked in ``relu_after``."""
+    rng = np.random.default_rng(0)
+    nodes, inits, prev = [], [], "input"
+    for i, (a, b) in enumerate(itertools.pairwise(LAYER_SIZES)):
+        inits += [
+            numpy_helper.from_array(rng.normal(0, 1 / np.sqrt(a), (a, b)).astype(np.float32), f"w{i}"),
+            numpy_helper.from_array(rng.normal(0, 0.1, b).astype(np.float32), f"b{i}"),
+        ]
+        nodes += [helper.make_node("MatMul", [prev, f"w{i}"], [f"m{i}"]), helper.make_node("Add", [f"m{i}", f"b{i}"], [f"a{i}"])]
+        prev = f"a{i}"
+        if relu_after[i]:
+            nodes.append(helper.make_node("Relu", [prev], [f"r{i}"]))
+            prev = f"r{i}"
+    graph = helper.make_graph(
+        nodes, "mlp", [helper.make_tensor_value_info("input", TensorProto.FLOAT, [None, 12])],
+        [helper.make_tensor_value_info(prev, TensorProto.FLOAT, [None, 6])], inits,
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
+    model.ir_version = 8
+    onnx.save(model, str(path))
+    stats = {"mu_x": [0.0] * 12, "sd_x": [1.0] * 12, "mu_y": [0.0] * 6, "sd_y": [1.0] * 6}
+    path.with_name(path.stem + "_norm.json").write_text(json.dumps(stats))
+
+
+LAYERS = len(LAYER_SIZES) - 1
+SPEC_RELUS = [True] * (LAYERS - 1) + [False]  # one after each hidden layer, none after the output
+
+
+@pytest.mark.parametrize(
+    "relu_after",
+    [[False] * LAYERS, [True] * LAYERS, [True, False] + SPEC_RELUS[2:]],
+    ids=["no relu", "relu after the output", "a hidden layer without relu"],
+)
+def test_an_onnx_mlp_with_other_activations_is_refused(tmp_path, relu_after):
+    _mlp_onnx(tmp_path / "x.onnx", relu_after)
+    with pytest.raises(CoinFTCalibrationError, match="expected one after each hidden layer"):
+        load_calibration(tmp_path / "x.onnx")
+
+
+def test_an_onnx_relu_mlp_loads_and_matches_onnxruntime(tmp_path):
+    _mlp_onnx(tmp_path / "x.onnx", SPEC_RELUS)
+    calibration = load_calibration(tmp_path / "x.onnx")
+    counts = np.random.default_rng(1).normal(size=(50, 12))
+    reference = _onnx_wrench(tmp_path / "x.onnx", calibration.stats, counts)
+    np.testing.assert_allclose(calibration.calibrate(counts), reference, atol=1e-4)

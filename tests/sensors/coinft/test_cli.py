@@ -10,7 +10,7 @@ import numpy as np
 from lerobot_umift.cli import main
 from lerobot_umift.sensors.coinft.calibration import load_calibration
 from lerobot_umift.sensors.coinft.recording import CSV_COLUMNS, finger_csv_path, read_finger_csv
-from lerobot_umift.sensors.coinft.training import COUNT_COLUMNS
+from lerobot_umift.sensors.coinft.calibration import COUNT_COLUMNS
 
 from .conftest import random_calibration, wait_until
 
@@ -53,7 +53,7 @@ def test_stream_prints_live_wrenches_rate_and_drops(make_device, tmp_path, capsy
     assert "dropped" in last and " L " in f" {last}" and " R " in last and last.count(" N ") == 2
     assert "taring on 40 samples" in out
     wait_until(lambda: not device.streaming, timeout_s=2.0)  # the emulator reads the stop on its own thread
-    assert device.commands[0] == "s" and device.commands[-1] == "i"
+    assert device.commands[:2] == ["i", "s"] and device.commands[-1] == "i"
 
 
 def test_record_writes_the_public_per_finger_csv(make_device, tmp_path, capsys):

@@ -25,11 +25,14 @@ def _feed_in_chunks(parser: FrameParser, stream: bytes, cuts: list[int]) -> np.n
     return np.concatenate(parts) if parts else np.zeros((0, parser.framing.sensors, 12), np.uint16)
 
 
+def _header(framing: Framing) -> bytes:
+    return b"\0\0" if framing.header_only else b"\x02"
+
+
 def _looks_like_frame(stream: bytes, pos: int, framing: Framing) -> bool:
-    if framing.header_only:
-        size = framing.frame_bytes
-        return stream[pos : pos + 2] == b"\0\0" and stream[pos + size : pos + size + 2] == b"\0\0"
-    return pos + 25 < len(stream) and stream[pos] == 0x02 and stream[pos + 25] == 0x03
+    size, header = framing.frame_bytes, _header(framing)
+    confirmed = stream[pos : pos + len(header)] == header and stream[pos + size : pos + size + len(header)] == header
+    return confirmed and (framing.header_only or stream[pos + 25] == 0x03)
 
 
 def _expected_and_unforged(segments: list[tuple[str, bytes]], framing: Framing) -> tuple[list[bytes], bool]:
@@ -41,7 +44,8 @@ def _expected_and_unforged(segments: list[tuple[str, bytes]], framing: Framing) 
             starts.append(offset)
         offset += len(data)
     size = framing.frame_bytes
-    accepted = [s for s in starts if framing is Framing.SINGLE or stream[s + size : s + size + 2] == b"\0\0"]
+    header = _header(framing)
+    accepted = [s for s in starts if stream[s + size : s + size + len(header)] == header]
     interior = set()
     for s in accepted:
         interior.update(range(s + 1, s + size))
@@ -58,7 +62,7 @@ def _payloads(frames_bytes: list[bytes], framing: Framing) -> np.ndarray:
 @pytest.mark.parametrize("framing", FRAMINGS)
 def test_clean_stream_round_trips(framing):
     frames = [_frame(framing, seed) for seed in range(20)]
-    stream = b"".join(data for _, data in frames) + (b"\0\0" if framing.header_only else b"")
+    stream = b"".join(data for _, data in frames) + _header(framing)
     parser = FrameParser(framing)
     out = parser.feed(stream)
     np.testing.assert_array_equal(out, np.stack([counts for counts, _ in frames]))
@@ -89,11 +93,25 @@ def test_single_framing_resyncs_after_garbage_containing_markers():
     framing = Framing.SINGLE
     good = [_frame(framing, seed) for seed in range(3)]
     garbage = b"\x02\x03boot v1.2\x02\x00\x03\xff"
-    stream = garbage + good[0][1] + good[1][1][:10] + good[1][1] + garbage + good[2][1]
+    stream = garbage + good[0][1] + good[1][1][:10] + good[1][1] + b"\xff" + good[2][1] + b"\x02"
     parser = FrameParser(framing)
-    np.testing.assert_array_equal(parser.feed(stream), np.stack([g[0] for g in good]))
-    assert parser.stats.dropped_bytes == 2 * len(garbage) + 10
-    assert parser.stats.resyncs == 3
+    # good[1] is followed by garbage: nothing proves it whole, so it goes with the garbage
+    np.testing.assert_array_equal(parser.feed(stream), np.stack([good[0][0], good[2][0]]))
+    assert parser.stats.dropped_bytes == len(garbage) + 10 + 26 + 1
+    assert parser.stats.resyncs == 2  # the leading garbage, then the torn frame through the 0xff
+
+
+def test_single_framing_never_delivers_a_torn_frame_whose_payload_holds_a_trailer_byte():
+    """A channel reading 768..1023 has the high byte 0x03, the trailer's value: a frame torn short lands
+    on it, 25 bytes after its 0x02, and the header alone would accept a corrupt sample."""
+    framing = Framing.SINGLE
+    counts = [np.full((1, CHANNELS_PER_SENSOR), 20000 + k, np.uint16) for k in range(4)]
+    for c in counts:
+        c[0, 6] = 900  # 0x0384: the byte 0x03 sits at offset 14 of the frame
+    frames = [encode_frame(c, framing) for c in counts]
+    stream = frames[0] + frames[1][:11] + frames[2] + frames[3] + b"\x02"  # frame 1 torn after 11 bytes
+    out = FrameParser(framing).feed(stream)
+    np.testing.assert_array_equal(out, np.stack([counts[0], counts[2], counts[3]]))
 
 
 def test_encode_rejects_out_of_range_and_wrong_size():

@@ -40,7 +40,7 @@ def test_streams_only_after_start_and_at_the_device_rate(make_device):
     reader = _reader(device.port).start()
     try:
         assert reader.wait_for_samples(180, timeout_s=3.0)
-        assert device.commands == ["s"]
+        assert device.commands == ["i", "s"]  # idled and flushed first: the stream starts at a frame boundary
         samples = reader.read_new()
         sent = device.intact_frames()
         np.testing.assert_array_equal(samples.raw_counts, np.stack(sent[: len(samples)]))  # lossless, in order
@@ -53,7 +53,7 @@ def test_streams_only_after_start_and_at_the_device_rate(make_device):
     finally:
         reader.stop()
     wait_until(lambda: not device.streaming, 1.0)
-    assert device.commands == ["s", "i"]
+    assert device.commands == ["i", "s", "i"]
 
 
 def test_garbage_and_torn_frames_never_yield_a_corrupt_sample(make_device):
@@ -130,6 +130,22 @@ def test_wrong_framing_is_named_in_the_error(make_device):
     try:
         wait_until(lambda: reader.error is not None, timeout_s=2.0)
         assert "no valid 'dual' frame" in str(reader.error) and "--framing" in str(reader.error)
+    finally:
+        reader.stop()
+    # the device is left idle after the failure too, not streaming at a host that has gone
+    wait_until(lambda: not device.streaming, 1.0)
+    assert device.commands[-1] == "i"
+
+
+def test_a_device_left_streaming_is_idled_before_the_reader_listens(make_device):
+    device = make_device(streaming=True)  # a crashed process never sent 'i'
+    time.sleep(0.1)
+    assert device.frames_attempted > 0 and device.commands == []
+    reader = _reader(device.port).start()
+    try:
+        assert reader.wait_for_samples(60, timeout_s=3.0)
+        assert device.commands == ["i", "s"]
+        _assert_subsequence(reader.read_new().raw_counts, device.intact_frames())
     finally:
         reader.stop()
 
@@ -245,7 +261,7 @@ def test_idle_pauses_the_watchdog_and_stream_resumes(make_device):
         count = reader.sample_count
         reader.stream()
         assert reader.wait_for_samples(count + 30, timeout_s=3.0)
-        assert device.commands == ["s", "i", "s"]
+        assert device.commands == ["i", "s", "i", "s"]
 
 
 def test_reconnect_after_a_hang_up_keeps_history_and_tare(make_device):
@@ -258,7 +274,7 @@ def test_reconnect_after_a_hang_up_keeps_history_and_tare(make_device):
         second = make_device()  # the device came back on another port (USB re-enumeration)
         reader.reconnect(port=second.port)
         assert reader.error is None
-        wait_until(lambda: second.commands == ["s"], timeout_s=1.0)
+        wait_until(lambda: second.commands == ["i", "s"], timeout_s=1.0)
         assert reader.wait_for_samples(len(old) + 60, timeout_s=3.0)
         history = reader.history()
         np.testing.assert_array_equal(history.raw_counts[: len(old)], old.raw_counts)
@@ -335,6 +351,21 @@ def test_a_late_burst_keeps_its_stamps_ordered_in_the_per_finger_csv(tmp_path):
     times = read_finger_csv(tmp_path / "coinft_left.csv")["timestamp"]
     assert len(times) == sum(map(len, written))
     assert np.all(np.diff(times) > 0)
+
+
+def test_a_frame_is_stamped_when_it_was_sent_not_when_its_successor_began(make_device):
+    """The parser holds each frame until the next header arrives (one period later): at 20 Hz that hold is
+    50 ms, and the stamps must not carry it."""
+    device = make_device(rate_hz=20.0)
+    reader = _reader(device.port, sample_rate_hz=20.0).start()
+    try:
+        assert reader.wait_for_samples(12, timeout_s=5.0)
+        samples = reader.read_new()
+    finally:
+        reader.stop()
+    sent = {frame.tobytes(): t for frame, t in zip(device.intact_frames(), device.sent_times)}
+    lag = [t - sent[raw.tobytes()] for raw, t in zip(samples.raw_counts, samples.t_monotonic_s)]
+    assert abs(float(np.median(lag))) < 0.02, lag  # 0.05 s when stamped at the successor's arrival
 
 
 def test_frames_read_on_time_keep_their_arrival_spacing():

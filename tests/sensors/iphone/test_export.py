@@ -84,3 +84,22 @@ def test_a_session_with_an_app_export_converts(tmp_path, hf_home):
     summary = convert([user], ConvertConfig(repo_id="local/export", root=str(tmp_path / "ds"), image_height=48, image_width=64), progress=False)
     assert summary.saved[0].frames >= 10 and summary.saved[0].dropped_force_samples == 0
     assert LeRobotDataset("local/export", root=tmp_path / "ds").num_frames == summary.saved[0].frames
+
+
+def test_depth_times_that_do_not_match_the_frames_are_refused(tmp_path):
+    session = synthetic_session(duration_s=0.5)
+    folder = export_folder(tmp_path, session)
+    shutil.rmtree(folder / "depth")
+    depth = session.depth_m
+    np.savez(folder / "depth.npz", depth_m=depth, times=session.depth_times_s[:2])
+    with pytest.raises(PhoneExportError, match=f"{len(depth)} depth frames but 2 times"):
+        read_phone_export(folder)
+
+
+def test_frames_without_times_take_the_pose_times_with_a_warning(tmp_path, caplog):
+    session = synthetic_session(duration_s=0.5)
+    folder = export_folder(tmp_path, session)
+    with caplog.at_level("WARNING"):
+        export = read_phone_export(folder)
+    assert np.array_equal(export.rgb_times_s, session.rgb_times_s)
+    assert any("no rgb times" in record.getMessage() for record in caplog.records)

@@ -13,7 +13,7 @@ import socketio
 
 from lerobot_umift.recording.assembler import FrameAssembler
 from lerobot_umift.sensors.iphone import MessageLimits, PhoneReceiver, PhoneReceiverConfig
-from lerobot_umift.sensors.iphone.messages import encoded_image_size
+from lerobot_umift.sensors.iphone.messages import decode_rgb, encoded_image_size
 
 H, W = 240, 320
 
@@ -155,6 +155,48 @@ def test_a_busy_port_names_the_fix(assembler):
     with PhoneReceiver(PhoneReceiverConfig(port=0), assembler.streams) as first:
         with pytest.raises(Exception, match="another recorder running"):
             PhoneReceiver(PhoneReceiverConfig(port=first.port), assembler.streams).start()
+
+
+def test_a_retry_after_a_busy_port_listens_and_stops(assembler):
+    import socket
+
+    blocker = socket.socket()
+    blocker.bind(("127.0.0.1", 0))
+    blocker.listen()
+    port = blocker.getsockname()[1]
+    receiver = PhoneReceiver(PhoneReceiverConfig(port=port), assembler.streams)
+    with pytest.raises(Exception, match="another recorder running"):
+        receiver.start()
+    blocker.close()
+    receiver.start()  # the port is free now: the retry listens, it does not report the first failure
+    try:
+        asyncio.run(stream(receiver.url, [("pose", {"transform": np.eye(4).reshape(-1).tolist(), "timestamp": 1.0})]))
+        assert wait_for(lambda: receiver.stats.accepted["pose"] == 1)
+    finally:
+        receiver.stop()
+    with pytest.raises(ConnectionRefusedError):  # and stop() closed it
+        socket.create_connection(("127.0.0.1", port), timeout=1.0).close()
+
+
+def test_a_mirrored_pose_is_not_a_rigid_transform(assembler):
+    receiver = PhoneReceiver(PhoneReceiverConfig(port=0), assembler.streams)
+    mirror = np.diag([1.0, 1.0, -1.0, 1.0])  # orthonormal, determinant -1: a left-handed frame
+    assert not receiver.handle("pose", {"transform": mirror.reshape(-1).tolist(), "timestamp": 1.0})
+    assert receiver.stats.dropped["malformed_pose"] == 1
+    assert receiver.handle("pose", {"transform": np.eye(4).reshape(-1).tolist(), "timestamp": 1.0})
+
+
+def test_a_jpeg_as_long_as_the_raw_pixels_is_decoded_as_a_jpeg():
+    rgb, _, _ = frame(3)
+    data = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 95])[1].tobytes()
+    padded = data + b"\0" * (H * W * 3 - len(data))  # bytes after the JPEG's end marker are ignored by decoders
+    decoded, _ = decode_rgb({"image": base64.b64encode(padded).decode(), "timestamp": 1.0}, MessageLimits())
+    assert np.abs(decoded.astype(int) - rgb.astype(int)).mean() < 3  # the picture, not its bytes read as pixels
+    # raw pixels that start like a JPEG (a pixel of 255, 216, ...) stay raw pixels
+    raw = rgb.copy()
+    raw[0, 0] = [0xFF, 0xD8, 0xFF]
+    decoded, _ = decode_rgb({"image": base64.b64encode(raw.tobytes()).decode(), "timestamp": 2.0}, MessageLimits())
+    np.testing.assert_array_equal(decoded, raw)
 
 
 def test_image_bombs_are_refused_from_the_header():
