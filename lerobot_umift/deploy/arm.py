@@ -22,6 +22,7 @@ from lerobot_umift.control.runner import ControlRunner
 from lerobot_umift.control.targets import ControlTargets, InvalidActionError, action_to_targets, position_action_to_targets
 from lerobot_umift.features import ACP_ACTION_DIM, POSITION_ACTION_DIM, STATE_DIM
 from lerobot_umift.geometry import matrix_to_pose9
+from lerobot_umift.hardware.shutdown import run_every_step
 from lerobot_umift.recording.alignment import wrench_window
 
 logger = logging.getLogger(__name__)
@@ -104,19 +105,34 @@ class CompliantArm:
         self.connected = False
 
     def connect(self, start_backend: bool = True) -> None:
-        """Connect the backend (unless already) and start the 500 Hz loop at the current pose."""
+        """Connect the backend (unless ``start_backend`` is False) and start the 500 Hz loop at the current pose.
+
+        Refused on a connected arm (a second loop would servo the same robot). If the loop cannot
+        start, the backend this call connected is released again before the error is raised.
+        """
+        if self.connected:
+            raise RuntimeError("CompliantArm is already connected: disconnect() it before connecting again")
         if start_backend:
             self.backend.connect()
-        self.runner.start()
+        try:
+            self.runner.start()
+        except BaseException:
+            if start_backend:
+                try:
+                    self.backend.disconnect()
+                except Exception as error:  # the start failure is what the caller needs
+                    logger.error("releasing the backend after a failed start failed too: %s", error)
+            raise
         self.connected = True
 
     def disconnect(self) -> None:
-        """Hold the arm, stop the loop, release the backend."""
+        """Hold the arm, stop the loop, release the backend; the backend is released even if the hold raises."""
         if not self.connected:
             return
-        self.runner.stop()
-        self.backend.disconnect()
         self.connected = False
+        run_every_step(
+            (("compliance loop stop and hold", self.runner.stop), ("backend disconnect", self.backend.disconnect))
+        )
 
     # ---- actions ----
     def _targets(self, action: np.ndarray) -> ControlTargets:

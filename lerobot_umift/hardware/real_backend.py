@@ -18,6 +18,7 @@ from typing import Any, Protocol, runtime_checkable
 
 from lerobot_umift.backends.interface import RobotState, WrenchSamples
 from lerobot_umift.control.rate import RateLimiter
+from lerobot_umift.hardware.shutdown import run_every_step
 from lerobot_umift.hardware.ur5e import SdkFactory, UR5eArm, UR5eConfig
 from lerobot_umift.hardware.wsg50_client import WSG50Client, WSG50Config
 from lerobot_umift.hardware.wsg50_gripper import WSG50Gripper
@@ -43,7 +44,11 @@ class RealBackendConfig:
         arm: the UR5e (its ``frequency_hz`` sets the control period, SPEC 4: 500 Hz).
         gripper: the WSG50.
         gripper_rate_hz: the gripper thread's rate (SPEC 4: the grasp loop's 30 Hz).
-        gripper_force_limit_n: force limit set on the WSG50 at connect (WSG50: up to 80 N).
+        gripper_force_limit_n: force limit set on the WSG50 at connect (WSG50: up to 80 N). Default
+            20 N, below SPEC 4's 25 N grasp-axis safety limit: in ``increment`` mode every closing
+            command is a move past the object, so the first contact squeezes at this limit whatever
+            the grasp-force loop asks, and a limit above the safety stop's would trip it on every
+            grasp (and ``hold()`` keeps that squeeze). The authors' WSG driver defaults to 10 N.
         gripper_stale_after_s: a gripper reading older than this stops the loop (the gripper thread
             has stalled, so the grasp-force loop would act on an old width and force).
         home_gripper: reference the fingers at connect (needed once after power-up).
@@ -53,7 +58,7 @@ class RealBackendConfig:
     arm: UR5eConfig = field(default_factory=UR5eConfig)
     gripper: WSG50Config = field(default_factory=WSG50Config)
     gripper_rate_hz: float = 30.0
-    gripper_force_limit_n: float = 80.0
+    gripper_force_limit_n: float = 20.0
     gripper_stale_after_s: float = 0.5
     home_gripper: bool = False
     timing: str = "monotonic"
@@ -179,13 +184,15 @@ class RealUmiFtBackend:
 
         Idempotent: the compliance loop calls it on every tick while stopped, and only the first
         call of a stop sends anything. The next :meth:`command_tcp_pose` (the loop re-armed) ends it.
+        Both stops are attempted whatever the other raises (a failed servoStop must not leave the
+        fingers closing); the first error is raised, and the stop counts as sent only when both
+        went out, so the next call tries again.
         """
         if self._held:
             return
+        run_every_step((("UR5e servoStop", self.arm.hold), ("WSG50 stop", self.gripper.hold)))
         self._held = True
         self.holds += 1
-        self.arm.hold()
-        self.gripper.hold()
 
     def resume(self) -> None:
         """End a :meth:`hold`: gripper velocity commands are accepted again, the arm follows the next target."""

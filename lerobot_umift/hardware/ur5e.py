@@ -41,7 +41,13 @@ class UR5eConfig:
         servo_speed, servo_acceleration: passed to servoL, which ignores them (ur_rtde docs).
         tcp_offset: flange-to-TCP pose ``[x, y, z, rx, ry, rz]`` (m, rad) set with ``setTcp``: the
             fingertip centre of the UMI-FT fingers on the WSG50 (measure it on your mount; ``None``
-            refuses to connect rather than servo the wrong point).
+            refuses to connect rather than servo the wrong point). Its rotation must give the TCP
+            frame of :mod:`lerobot_umift.control.fingers`: ``z`` along the approach (out of the
+            gripper), ``y`` along the finger-closing axis pointing to the finger carrying the
+            *left* CoinFT (the one read with the left calibration), ``x = y cross z``. The finger
+            wrenches are fused in that frame and turned to the base frame with the measured TCP
+            rotation, so a wrong rotation (jaws along flange ``x`` with a zero rotation, or the
+            left/right sensors swapped) admits every contact 90 or 180 degrees off; nothing checks it.
         workspace_min_m, workspace_max_m: safe box for the TCP position in the base frame; targets
             outside are clipped with a warning. Defaults: the UR5e's 0.85 m reach, nothing below
             its mounting plane; narrow it to the task.

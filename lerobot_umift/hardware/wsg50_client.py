@@ -118,7 +118,8 @@ class GripperReading:
 
 
 _STATUS_FIXES = {
-    proto.Status.E_NOT_INITIALIZED: "home the gripper first (WSG50Client.homing())",
+    proto.Status.E_NOT_INITIALIZED: "the fingers are not referenced (needed once after power-up): home them with "
+    "`umift wsg50 home --host {host} --port {port}` (or WSG50Client.homing(), or the web interface)",
     proto.Status.E_ACCESS_DENIED: "the gripper is in a fault or FAST STOP state, or another client holds the interface: "
     "acknowledge the fault (WSG50Client.acknowledge_fault() or the web interface) and retry",
     proto.Status.E_ALREADY_RUNNING: "a motion is still running: stop() it before the next motion command",
@@ -277,6 +278,7 @@ class WSG50Client:
     def _raise_status(self, command_id: int, status: int) -> None:
         name = proto.status_name(status)
         fix = _STATUS_FIXES.get(status, "see the WSG command set reference for this status code")
+        fix = fix.format(host=self.config.host, port=self.config.port)
         if status == proto.Status.E_CMD_UNKNOWN and command_id in (self.config.script_speed_id, self.config.script_measure_id):
             fix = "the command-and-measure gripper script is not running: start it on the gripper (web interface > Scripting) or use velocity_mode='increment'"
         elif status == proto.Status.E_CMD_UNKNOWN:

@@ -32,6 +32,9 @@ class WSG50Gripper:
         self.rate_hz = rate_hz
         self.stale_after_s = stale_after_s
         self._lock = threading.Lock()
+        # Held from reading the velocity to sending it (thread) and around hold()'s stop, so that a
+        # velocity read before hold() is never sent after it: the stop is always the last command.
+        self._command_lock = threading.Lock()
         self._velocity_mm_s = 0.0
         self._holding = False
         self._reading: GripperReading | None = None
@@ -60,14 +63,24 @@ class WSG50Gripper:
     def hold(self) -> None:
         """Stop the fingers now, where they are (a grasped part stays grasped), until :meth:`release_hold`.
 
-        The stop goes out from the caller's thread at once (waiting at most for the exchange in
-        flight), not at the next 30 Hz cycle; in script mode it is a zero speed, else STOP (0x22).
+        The stop goes out from the caller's thread at once (waiting at most for a velocity command
+        in flight, which it then follows), not at the next 30 Hz cycle; in script mode it is a zero
+        speed, else STOP (0x22). It is sent whenever the socket is open, also after the thread has
+        failed (a script-mode speed runs until the fingers block); if that stop fails it is
+        logged, and raised unless the thread's own error is already pending for the caller.
         """
         with self._lock:
             self._holding = True
             self._velocity_mm_s = 0.0
-        if self.client.connected and self._error is None:
-            self.client.set_velocity(0.0)
+        with self._command_lock:
+            if not self.client.connected:
+                return
+            try:
+                self.client.set_velocity(0.0)
+            except WSG50Error as error:
+                logger.error("WSG50 stop on hold failed: %s", error)
+                if self._error is None:
+                    raise
 
     def release_hold(self) -> None:
         """Accept velocity commands again after :meth:`hold`."""
@@ -97,12 +110,13 @@ class WSG50Gripper:
             while not self._loop.stop_requested.is_set():
                 limiter.wait()
                 reading = self.client.read(with_speed=False)
-                with self._lock:
-                    self._reading = reading
-                    velocity = self._velocity_mm_s
-                if velocity != 0.0 or not sent_stop:
-                    self.client.set_velocity(velocity, width_mm=reading.width_mm)
-                    sent_stop = velocity == 0.0
+                with self._command_lock:
+                    with self._lock:
+                        self._reading = reading
+                        velocity = self._velocity_mm_s
+                    if velocity != 0.0 or not sent_stop:
+                        self.client.set_velocity(velocity, width_mm=reading.width_mm)
+                        sent_stop = velocity == 0.0
                 self.cycles += 1
         except WSG50Error as error:
             logger.error("WSG50 gripper thread stopped: %s", error)

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from lerobot.robots.config import RobotConfig
+
+from lerobot_umift.control.safety import SafetyConfig
+from lerobot_umift.hardware.wsg50_client import WSG50Config
 
 BACKENDS = ("sim", "real")
 CONTROL_MODES = ("lockstep", "thread")
@@ -28,9 +31,25 @@ class UmiFtConfig(RobotConfig):
         ur_host, wsg_host, wsg_port, coinft_port, left_calibration, right_calibration,
         tcp_offset, phone_host, phone_port, phone_token: the real hardware (``backend=real``);
             ``tcp_offset`` is the fingertip-centre TCP in the UR flange frame, [x, y, z, rx, ry, rz],
-            and has no safe default; the phone streams to the receiver at phone_host:phone_port.
+            and has no safe default. Its rotation must make the TCP frame the one the finger
+            wrenches are fused in (``lerobot_umift.control.fingers``): ``z`` along the approach
+            (out of the gripper), ``y`` along the finger-closing axis pointing to the finger that
+            carries the left CoinFT (``left_calibration``), ``x = y cross z``; with a zero rotation
+            that means the WSG jaws close along the flange ``y`` axis. A wrong rotation, or swapped
+            left/right sensors, turns every contact 90 or 180 degrees and nothing checks it.
+            The phone streams to the receiver at phone_host:phone_port.
         grasp_axis_limit_n, other_force_limit_n: CoinFT safety thresholds (SPEC 4; the sim task's
-            own limits apply when left at 0).
+            own limits apply when left at 0, and SPEC 4's 25 N / 20 N on the real arm).
+        gripper_force_limit_n: ``backend=real``: the WSG50's force limit (N), set at connect. Closing
+            commands are moves past the object, so the first contact squeezes at this force
+            whatever the grasp-force loop asks: it must not exceed the grasp-axis safety limit, or
+            every grasp would trip the safety stop (and the hold keeps the squeeze). Default 20 N,
+            below SPEC 4's 25 N limit with margin for overshoot and sensor noise; refused above the
+            grasp-axis limit in force.
+        workspace_min_m, workspace_max_m: the box (robot base frame, metres, [x, y, z]) every TCP
+            target is clipped to, by the compliance arm and (``backend=real``) again by the UR5e
+            before each servoL. Default: the UR5e's 0.85 m reach, nothing below its mounting plane;
+            narrow it to the task.
         pad_to_sensor_m: ``backend=real``: how far each CoinFT's origin sits behind its finger pad,
             along the grasp axis (measure it on the finger CAD; the simulator's fingers have 0).
     """
@@ -57,6 +76,9 @@ class UmiFtConfig(RobotConfig):
     grasp_axis_limit_n: float = 0.0
     other_force_limit_n: float = 0.0
     pad_to_sensor_m: float = 0.0
+    gripper_force_limit_n: float = 20.0
+    workspace_min_m: list[float] = field(default_factory=lambda: [-0.85, -0.85, 0.0])
+    workspace_max_m: list[float] = field(default_factory=lambda: [0.85, 0.85, 0.85])
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -78,5 +100,24 @@ class UmiFtConfig(RobotConfig):
             raise ValueError(f"umi_ft pad_to_sensor_m must be in [0, 0.05) m (sensor behind its pad), got {self.pad_to_sensor_m}")
         if self.pad_to_sensor_m and self.backend != "real":
             raise ValueError("umi_ft pad_to_sensor_m is for backend=real; the simulated fingers have their sensors at the pads")
+        grasp_limit_n = self.grasp_axis_limit_n or SafetyConfig().grasp_axis_limit_n
+        force_ceiling_n = min(grasp_limit_n, WSG50Config.force_limit_n)
+        if not math.isfinite(self.gripper_force_limit_n) or not 0 < self.gripper_force_limit_n <= force_ceiling_n:
+            raise ValueError(
+                f"umi_ft --robot.gripper_force_limit_n must be in (0, {force_ceiling_n:g}] N: the fingers squeeze "
+                f"at this force on contact, and above the grasp-axis safety limit ({grasp_limit_n:g} N, "
+                f"--robot.grasp_axis_limit_n) every grasp would trip the safety stop; got {self.gripper_force_limit_n}"
+            )
+        for name in ("workspace_min_m", "workspace_max_m"):
+            corner = getattr(self, name)
+            if len(corner) != 3 or not all(math.isfinite(v) for v in corner):
+                raise ValueError(
+                    f"umi_ft --robot.{name} must be 3 finite numbers [x, y, z] (base frame, m), got {corner}"
+                )
+        if not all(lo < hi for lo, hi in zip(self.workspace_min_m, self.workspace_max_m)):
+            raise ValueError(
+                f"umi_ft --robot.workspace_min_m {list(self.workspace_min_m)} must be below --robot.workspace_max_m "
+                f"{list(self.workspace_max_m)} on every axis"
+            )
         if self.fps <= 0 or 500 % self.fps:
             raise ValueError(f"umi_ft fps must divide the 500 Hz control rate (e.g. 5, 10, 20), got {self.fps}")

@@ -15,9 +15,11 @@ import logging
 
 import numpy as np
 from lerobot.robots.robot import Robot
+from lerobot.utils.errors import DeviceAlreadyConnectedError
 
-from lerobot_umift.deploy.arm import CompliantArm, CompliantArmConfig
+from lerobot_umift.deploy.arm import CompliantArm, CompliantArmConfig, WorkspaceBox
 from lerobot_umift.features import ACP_ACTION_NAMES, POSITION_ACTION_NAMES, STATE_NAMES
+from lerobot_umift.hardware.shutdown import run_every_step
 
 from .config_umi_ft import UmiFtConfig
 
@@ -73,7 +75,8 @@ class UmiFt(Robot):
         return self.arm is not None and self.arm.connected
 
     def _arm_config(self) -> CompliantArmConfig:
-        return CompliantArmConfig(action_mode=self.config.action_mode, fps=float(self.config.fps))
+        workspace = WorkspaceBox(tuple(self.config.workspace_min_m), tuple(self.config.workspace_max_m))
+        return CompliantArmConfig(action_mode=self.config.action_mode, fps=float(self.config.fps), workspace=workspace)
 
     def _safety(self, loop_config):
         safety = loop_config.safety
@@ -87,7 +90,29 @@ class UmiFt(Robot):
         from lerobot_umift.hardware.ur5e import UR5eConfig
 
         tcp_offset = tuple(self.config.tcp_offset) if self.config.tcp_offset else None
-        return UR5eConfig(host=self.config.ur_host, tcp_offset=tcp_offset)
+        return UR5eConfig(
+            host=self.config.ur_host,
+            tcp_offset=tcp_offset,
+            workspace_min_m=tuple(self.config.workspace_min_m),
+            workspace_max_m=tuple(self.config.workspace_max_m),
+        )
+
+    def real_backend_config(self):
+        """The real backend's parts: the UR5e, the WSG50 and its force limit (refused above the grasp-axis limit)."""
+        from lerobot_umift.hardware import RealBackendConfig
+        from lerobot_umift.hardware.wsg50_client import WSG50Config
+
+        grasp_limit_n = self.real_loop_config().safety.grasp_axis_limit_n
+        if self.config.gripper_force_limit_n > grasp_limit_n:
+            raise ValueError(
+                f"umi_ft --robot.gripper_force_limit_n={self.config.gripper_force_limit_n:g} N is above the grasp-axis "
+                f"safety limit {grasp_limit_n:g} N: every contact would squeeze past the safety stop; lower it"
+            )
+        return RealBackendConfig(
+            arm=self._ur5e_config(),
+            gripper=WSG50Config(host=self.config.wsg_host, port=self.config.wsg_port),
+            gripper_force_limit_n=self.config.gripper_force_limit_n,
+        )
 
     def real_loop_config(self):
         """The compliance loop's config on the real arm: SPEC 4 defaults, the fingers' sensor offset, the
@@ -124,24 +149,21 @@ class UmiFt(Robot):
         self.arm.connect(start_backend=False)
 
     def _connect_real(self) -> None:
-        from lerobot_umift.hardware import RealBackendConfig, RealUmiFtBackend
+        from lerobot_umift.hardware import RealUmiFtBackend
         from lerobot_umift.hardware.coinft_source import CoinFTWrenchSource
-        from lerobot_umift.hardware.wsg50_client import WSG50Config
         from lerobot_umift.sensors.coinft import CoinFTReader, CoinFTReaderConfig
 
         if not self.config.coinft_port:
             raise ValueError("umi_ft backend=real needs --robot.coinft_port=<CoinFT serial port, e.g. /dev/ttyACM0>")
         if not (self.config.left_calibration and self.config.right_calibration):
             raise ValueError("umi_ft backend=real needs --robot.left_calibration and --robot.right_calibration (CoinFT calibration files)")
+        backend_config = self.real_backend_config()
         reader = CoinFTReader(
             CoinFTReaderConfig(
                 port=self.config.coinft_port, left_calibration=self.config.left_calibration, right_calibration=self.config.right_calibration
             )
         )
-        backend = RealUmiFtBackend(
-            RealBackendConfig(arm=self._ur5e_config(), gripper=WSG50Config(host=self.config.wsg_host, port=self.config.wsg_port)),
-            CoinFTWrenchSource(reader),
-        )
+        backend = RealUmiFtBackend(backend_config, CoinFTWrenchSource(reader))
         from lerobot_umift.deploy.phone_camera import PhoneWristCamera
         from lerobot_umift.sensors.iphone import PhoneReceiverConfig
 
@@ -162,7 +184,11 @@ class UmiFt(Robot):
             raise
 
     def connect(self, calibrate: bool = True) -> None:
-        """Build the backend, start the 500 Hz loop at the current pose."""
+        """Build the backend, start the 500 Hz loop at the current pose; refused while connected."""
+        if self.is_connected:
+            raise DeviceAlreadyConnectedError(
+                "umi_ft is already connected (its 500 Hz loop is running): disconnect() it before connecting again"
+            )
         if self.config.backend == "sim":
             self._connect_sim()
         else:
@@ -201,14 +227,14 @@ class UmiFt(Robot):
         return dict(zip(self._action_names, executed.tolist()))
 
     def disconnect(self) -> None:
-        """Hold the arm and stop the loop."""
-        if self.arm is not None:
-            self.arm.disconnect()
-            self.arm = None
-        if self.env is not None:
-            self.env.close()
-            self.env = None
-        if self._phone is not None:
-            self._phone.stop()
-            self._phone = None
+        """Hold the arm, stop the loop, close the sim or the phone receiver, each whatever the others raise."""
+        arm, env, phone = self.arm, self.env, self._phone
+        self.arm = self.env = self._phone = None
+        run_every_step(
+            (
+                ("umi_ft arm disconnect", lambda: arm is not None and arm.disconnect()),
+                ("umi_ft sim close", lambda: env is not None and env.close()),
+                ("umi_ft phone receiver stop", lambda: phone is not None and phone.stop()),
+            )
+        )
 

@@ -15,6 +15,7 @@ class FakeUR:
     calls: list[tuple] = field(default_factory=list)
     protective_stop: bool = False
     refuse_connection: bool = False
+    servo_stop_error: str | None = None  # servoStop raises RuntimeError(this), as ur_rtde does when the link is lost
 
     def control_factory(self, host: str, frequency_hz: float) -> FakeRTDEControl:
         if self.refuse_connection:
@@ -48,6 +49,8 @@ class FakeRTDEControl:
 
     def servoStop(self, a=10.0):  # noqa: N802
         self.robot.calls.append(("servoStop", a))
+        if self.robot.servo_stop_error is not None:
+            raise RuntimeError(self.robot.servo_stop_error)
         return True
 
     def initPeriod(self):  # noqa: N802

@@ -221,3 +221,57 @@ def test_rtde_timing_mode_uses_init_and_wait_period(rig):
         assert other.timing.ticks == 10
     finally:
         other.disconnect()
+
+
+def wait_for(condition, timeout_s: float = 2.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, "condition not reached in time"
+        time.sleep(0.005)
+
+
+def test_a_failed_arm_stop_still_stops_the_fingers_and_is_tried_again(rig):
+    backend, robot, gripper_server, _ = rig
+    backend.connect()
+    backend.command_gripper_velocity(-0.030)  # closing at 30 mm/s
+    wait_for(lambda: len(gripper_server.commands(proto.CommandId.MOVE)) >= 2)
+    robot.servo_stop_error = "RTDE control script is not running!"
+    with pytest.raises(RuntimeError, match="control script is not running"):
+        backend.hold()
+    moves_at_hold = len(gripper_server.commands(proto.CommandId.MOVE))
+    width_at_hold = gripper_server.fingers.width_mm
+    time.sleep(0.2)  # six gripper cycles: an unheld gripper would have sent six more moves
+    assert len(gripper_server.commands(proto.CommandId.MOVE)) == moves_at_hold
+    assert gripper_server.fingers.width_mm == pytest.approx(width_at_hold, abs=0.05)
+    assert gripper_server.fingers.motion_id is None
+    # The failed stop does not count as a hold: the next call sends both stops again.
+    with pytest.raises(RuntimeError, match="control script is not running"):
+        backend.hold()
+    assert len(robot.named("servoStop")) == 2 and backend.holds == 0
+    robot.servo_stop_error = None
+    backend.hold()
+    backend.hold()
+    assert len(robot.named("servoStop")) == 3 and backend.holds == 1
+
+
+def test_the_default_gripper_force_limit_is_below_the_grasp_axis_safety_limit():
+    from lerobot_umift.control.safety import SafetyConfig
+
+    assert RealBackendConfig().gripper_force_limit_n < SafetyConfig().grasp_axis_limit_n
+    robot = FakeUR()
+    with FakeWSG50Server() as gripper_server:
+        config = RealBackendConfig(
+            arm=UR5eConfig(host="10.0.0.2", tcp_offset=TCP),
+            gripper=WSG50Config(host=gripper_server.host, port=gripper_server.port),
+        )
+        backend = RealUmiFtBackend(
+            config,
+            SteadyWrenches(),
+            rtde_control_factory=robot.control_factory,
+            rtde_receive_factory=robot.receive_factory,
+        )
+        backend.connect()
+        try:
+            assert gripper_server.fingers.force_limit_n == pytest.approx(20.0)
+        finally:
+            backend.disconnect()
