@@ -309,7 +309,7 @@ def assemble_episode(session: RawSession, camera_T_tcp: np.ndarray, config: Conv
     feeder = ReplaySource(session, assembler, loop=False)
     times = frame_times(session, config.fps)
     if not len(times):
-        raise ConversionError(f"{report.name} is shorter than one frame period at {config.fps} fps: nothing to convert")
+        raise ConversionError(f"the session is shorter than one frame period at {config.fps} fps: nothing to convert")
     wrench_times = session.wrench_times_s
     for time_s in times:
         feeder.push_until(time_s)
@@ -345,6 +345,41 @@ def source_wrench_frames(source: str | Path) -> str:
     return PUBLIC_FRAMES if is_zarr_buffer(source) else UMIFT_FRAMES
 
 
+def write_episode(dataset, features: dict, load: EpisodeLoader, config: ConvertConfig, report: EpisodeReport, progress: bool) -> None:
+    """Load, assemble and save (or discard, see ``keep_partial``) one episode into ``dataset``, filling ``report``."""
+    from lerobot.utils.feature_utils import build_dataset_frame
+    from tqdm import tqdm
+
+    session, camera_T_tcp = load()
+    report.clock_offset_s = session.phone_clock_offset_s
+    if config.estimate_clock_offset:
+        from lerobot_umift.data.clock import estimate_phone_offset_s
+
+        report.estimated_offset = estimate_phone_offset_s(session)
+    report.note = ensure_width_stream(session, config)
+    expected = len(frame_times(session, config.fps))
+    bar = tqdm(total=expected, desc=report.name, unit="frame", disable=not progress, leave=False)
+    try:
+        for frame in assemble_episode(session, camera_T_tcp, config, report):
+            observation = build_dataset_frame(features, observation_of(frame, config.fps), "observation")
+            action = build_dataset_frame(features, action_of(frame), "action")
+            dataset.add_frame({**observation, **action, "task": config.task})
+            bar.update(1)
+    except StreamDropout as error:
+        if config.keep_partial and report.frames > 0:
+            report.note = f"partial episode kept ({report.frames} frames): {error}"
+            logger.warning("%s: %s", report.name, report.note)
+        else:
+            report.kept = False
+            report.note = f"discarded ({report.frames} frames; --keep-partial keeps them): {error}"
+            logger.warning("%s: %s", report.name, report.note)
+            dataset.clear_episode_buffer()
+    finally:
+        bar.close()
+    if report.kept:
+        dataset.save_episode()
+
+
 def write_episodes(
     episodes: list[tuple[str, EpisodeLoader]], config: ConvertConfig, progress: bool = True, wrench_frames: str = UMIFT_FRAMES
 ) -> ConversionSummary:
@@ -357,8 +392,6 @@ def write_episodes(
     """
     check_frames(wrench_frames)
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
-    from lerobot.utils.feature_utils import build_dataset_frame
-    from tqdm import tqdm
 
     features = handheld_dataset_features(config.fps, config.image_height, config.image_width, config.use_videos)
     summary = ConversionSummary()
@@ -369,37 +402,11 @@ def write_episodes(
         for name, load in (progress_over(episodes, progress) if len(episodes) > 1 else episodes):
             report = EpisodeReport(name)
             try:
-                session, camera_T_tcp = load()
-            except SessionError as error:
+                write_episode(dataset, features, load, config, report, progress)
+            except (SessionError, ConversionError) as error:
                 raise ConversionError(f"{name}: {error}") from None
+            # Counted once it is written (or deliberately discarded): a failure above leaves the card's count true.
             summary.episodes.append(report)
-            report.clock_offset_s = session.phone_clock_offset_s
-            if config.estimate_clock_offset:
-                from lerobot_umift.data.clock import estimate_phone_offset_s
-
-                report.estimated_offset = estimate_phone_offset_s(session)
-            report.note = ensure_width_stream(session, config)
-            expected = len(frame_times(session, config.fps))
-            bar = tqdm(total=expected, desc=name, unit="frame", disable=not progress, leave=False)
-            try:
-                for frame in assemble_episode(session, camera_T_tcp, config, report):
-                    observation = build_dataset_frame(features, observation_of(frame, config.fps), "observation")
-                    action = build_dataset_frame(features, action_of(frame), "action")
-                    dataset.add_frame({**observation, **action, "task": config.task})
-                    bar.update(1)
-            except StreamDropout as error:
-                if config.keep_partial and report.frames > 0:
-                    report.note = f"partial episode kept ({report.frames} frames): {error}"
-                    logger.warning("%s: %s", name, report.note)
-                else:
-                    report.kept = False
-                    report.note = f"discarded ({report.frames} frames; --keep-partial keeps them): {error}"
-                    logger.warning("%s: %s", name, report.note)
-                    dataset.clear_episode_buffer()
-            finally:
-                bar.close()
-            if report.kept:
-                dataset.save_episode()
     finally:
         dataset.finalize()
         # also when a loader stops the run: the card then describes the episodes written before

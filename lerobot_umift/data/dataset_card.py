@@ -74,9 +74,12 @@ records, so converted and live-recorded datasets can be mixed.
    `[fx, fy, fz, tx, ty, tz]` in N and N.m, **each in its own CoinFT sensor frame** (tared at rest).
 4. `wrench_block.RR.<column>` for RR = 00..{last_row:02d}: **every** CoinFT sample (about {rate:g} Hz) that
    arrived since the previous frame, oldest first, row-major; columns `{block_columns}`.
-   `dt_s` is the sample time relative to the frame timestamp (s, <= 0). Unused rows are NaN. No sample
-   is lost or repeated between consecutive frames of an episode: concatenating the valid rows of all
-   frames gives the full-rate force stream.
+   `dt_s` is the sample time relative to the moment the frame was taken (s, <= 0). Unused rows are NaN.
+   No sample is repeated between consecutive frames of an episode, and none is lost while each frame
+   comes at most two frame periods after the previous one (the block has room for two periods; a later
+   frame keeps the newest samples, and a pause of more than three periods starts afresh): the "dropped"
+   count above says how many were lost. Concatenating the valid rows of all frames, in frame order, gives
+   the full-rate force stream (`lerobot_umift.recording.alignment.unblock` also gives its times).
 
 Read the force stream back:
 
@@ -137,3 +140,15 @@ def write_dataset_card(root: Path, config, summary, rows: int, wrench_frames: st
     path = Path(root) / "README.md"
     path.write_text(text)
     return path
+
+
+def hub_card_kwargs(root: str | Path) -> dict:
+    """Keyword arguments for LeRobot's ``push_to_hub`` that keep this card on the Hub.
+
+    LeRobot 0.6.1 uploads the folder (our README.md included), then pushes its own generated card over
+    it; its template's ``dataset_description`` carries our card's body (front matter left out: LeRobot
+    writes its own), and ``tags`` our tags.
+    """
+    text = (Path(root) / "README.md").read_text()
+    body = text.split("---\n", 2)[2] if text.startswith("---\n") else text
+    return {"dataset_description": body.strip(), "tags": ["umi-ft", "force-torque", "handheld"]}

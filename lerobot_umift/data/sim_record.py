@@ -304,7 +304,9 @@ def run(args: argparse.Namespace) -> int:
     if args.push_to_hub:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-        LeRobotDataset(args.repo_id, root=args.root).push_to_hub()
+        from lerobot_umift.data.dataset_card import hub_card_kwargs
+
+        LeRobotDataset(args.repo_id, root=args.root).push_to_hub(**hub_card_kwargs(args.root))
         print(f"pushed to https://huggingface.co/datasets/{args.repo_id}")
     return 0
 

@@ -34,7 +34,7 @@ import numpy as np
 from lerobot_umift import features as F
 from lerobot_umift.data.wrench_frames import AUTO, finger_geometry, resolve_wrench_frames, write_wrench_frames
 from lerobot_umift.labels.acp import AcpLabelConfig, EpisodeLabels, label_episode
-from lerobot_umift.recording.alignment import wrench_window
+from lerobot_umift.recording.alignment import unblock, wrench_window
 
 LABEL_COMMAND_HINT = (
     "record with `lerobot-record --robot.type=umi_ft_handheld --teleop.type=umi_ft_handheld ...`, convert public "
@@ -123,15 +123,17 @@ def _episode_rows(table: SourceTable) -> dict[int, np.ndarray]:
 
 
 def _stream(table: SourceTable, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """The episode's full-rate wrench stream (times, (N, 12) values) from its blocks, or None if empty."""
+    """The episode's full-rate wrench stream (times, (N, 12) values) from its blocks (``rows`` in frame order), or None if empty.
+
+    Times increase in recorded order, also after a late frame (``alignment.unblock``).
+    """
     if table.block is None:
         return None
-    block = table.block[rows]
-    times = (table.timestamp[rows][:, None] + block[:, :, 0]).reshape(-1)
-    values = block[:, :, 1:].reshape(-1, 12)
+    times, values = unblock(table.block[rows], table.timestamp[rows])
     valid = np.isfinite(times) & np.all(np.isfinite(values), axis=1)
     if not valid.any():
         return None
+    # unblock keeps the recorded order; the stable sort only settles float32 rounding ties at block edges
     order = np.argsort(times[valid], kind="stable")
     return times[valid][order], values[valid][order]
 

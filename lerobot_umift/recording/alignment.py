@@ -64,11 +64,35 @@ def wrench_block(
 
 
 def unblock(blocks: np.ndarray, frame_times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inverse of :func:`wrench_block` over an episode: blocks (F, rows, 1 + D) -> (times (N,), values (N, D))."""
+    """Inverse of :func:`wrench_block` over an episode: blocks (F, rows, 1 + D) -> (times (N,), values (N, D)).
+
+    The samples come out in recorded order: the valid rows of each block, block after block (consecutive
+    blocks are disjoint and ordered by construction), never re-sorted by a rebuilt time. A block's
+    ``dt_s`` is relative to the moment the frame was captured, while a dataset ``timestamp`` is the
+    nominal ``frame_index / fps`` of lerobot-record: after a late capture the block reaches back further
+    than one frame period. Its times are then scaled into ``(previous frame, frame]``, so the times stay
+    increasing and each frame's newest sample is the latest at or before the frame's timestamp. Blocks
+    that fit their period to within a sample (every on-time frame) keep ``frame time + dt_s`` unchanged.
+    """
     blocks = np.asarray(blocks, dtype=float)
     frame_times = np.asarray(frame_times_s, dtype=float)
-    valid = ~np.isnan(blocks[..., 0])
-    times = (blocks[..., 0] + frame_times[:, None])[valid]
+    dt = blocks[..., 0].copy()
+    valid = ~np.isnan(dt)
+    if valid.sum() > 1:
+        within = np.diff(dt, axis=1)[valid[:, 1:] & valid[:, :-1]]
+        spacing_s = float(np.median(within)) if within.size else 0.0
+        for k in range(1, len(frame_times)):
+            if not valid[k].any():
+                continue
+            period_s = frame_times[k] - frame_times[k - 1]
+            reach_s = -float(np.min(dt[k][valid[k]]))
+            # Late by more than a sample: an on-time block reaches back up to one period (exactly one once
+            # its float32 ``dt_s`` is rounded), and is left as it is.
+            if period_s > 0 and reach_s > period_s + spacing_s:
+                # The previous capture lies between the previous block's last sample and this block's first:
+                # about half a sample spacing before the first, which lands just after the previous frame.
+                dt[k] *= period_s / (reach_s + max(spacing_s, 1e-3 * period_s) / 2)
+    times = (dt + frame_times[:, None])[valid]
     return times, blocks[..., 1:][valid]
 
 

@@ -106,6 +106,8 @@ class HandheldFrame:
     wrench_window: np.ndarray
     wrench_block: np.ndarray
     block_overflow: int
+    skipped_samples: int = 0  # samples before the block's start that the previous frame did not hold (a pause)
+    since_previous_s: float = math.nan  # time since the previous frame (NaN for the first)
 
 
 def observation_of(frame: HandheldFrame, fps: int) -> dict:
@@ -133,6 +135,7 @@ class FrameAssembler:
         self.frames = 0
         self.wrench_samples_in_blocks = 0
         self.block_overflow = 0
+        self.skipped_samples = 0
 
     def start_episode(self, first_frame_time_s: float | None = None) -> None:
         """Forget the previous frame so the next block starts one frame period before the first frame."""
@@ -140,6 +143,7 @@ class FrameAssembler:
         self._last_block_sample_s = None
         self.wrench_samples_in_blocks = 0
         self.block_overflow = 0
+        self.skipped_samples = 0
 
     def _latest(self, name: str, time_s: float):
         sample = self.streams[name].latest_at_or_before(time_s)
@@ -174,7 +178,13 @@ class FrameAssembler:
         _, width = self._latest("width", time_s)
         self._latest("wrench", time_s)
         times, wrenches = self.streams["wrench"].arrays()
-        block, overflow = wrench_block(times, wrenches, time_s, self._block_start_s(time_s), self.config.block_rows)
+        block_start_s = self._block_start_s(time_s)
+        skipped = 0
+        if self._last_block_sample_s is not None and block_start_s > self._last_block_sample_s:
+            # A pause restarted the block: the samples between the previous block and this one are in no frame.
+            skipped = int(np.searchsorted(times, block_start_s, side="right") - np.searchsorted(times, self._last_block_sample_s, side="right"))
+        since_previous_s = math.nan if self._previous_frame_time_s is None else time_s - self._previous_frame_time_s
+        block, overflow = wrench_block(times, wrenches, time_s, block_start_s, self.config.block_rows)
         window = wrench_window(times, wrenches, time_s)
         latest = window[-1]
         state = np.empty(STATE_DIM, dtype=np.float32)
@@ -188,10 +198,13 @@ class FrameAssembler:
         self.frames += 1
         self.wrench_samples_in_blocks += int(np.sum(~np.isnan(block[:, 0])))
         self.block_overflow += overflow
+        self.skipped_samples += skipped
         depth = np.asarray(depth, dtype=np.float32)
         if depth.ndim == 2:
             depth = depth[..., None]
-        return HandheldFrame(time_s, np.asarray(rgb, dtype=np.uint8), depth, state, window, block, overflow)
+        return HandheldFrame(
+            time_s, np.asarray(rgb, dtype=np.uint8), depth, state, window, block, overflow, skipped, since_previous_s
+        )
 
 
 BLOCK_COLUMNS = len(WRENCH_BLOCK_NAMES)

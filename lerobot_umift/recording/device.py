@@ -2,7 +2,7 @@
 
 ``lerobot-record`` builds a robot and a teleoperator from two configs; both are the same
 physical device, so they share one :class:`HandheldDevice` from :func:`acquire_device`
-(reference counted by the source's settings). The robot's ``get_observation`` assembles a frame;
+(reference counted; both sides must give the same settings, else it refuses). The robot's ``get_observation`` assembles a frame;
 the teleoperator's ``get_action`` reads the pose and width of that same frame.
 """
 
@@ -12,7 +12,7 @@ import logging
 import math
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from lerobot_umift.recording.assembler import (
     DEFAULT_WRENCH_STALE_AFTER_S,
@@ -27,6 +27,32 @@ from lerobot_umift.sensors.coinft.reader import DEFAULT_FRAME_TIMEOUT_S
 logger = logging.getLogger(__name__)
 
 SOURCES = ("replay", "live")
+
+PHONE_STREAMS = ("rgb", "depth", "pose")
+"""The streams stamped by the phone's clock (``phone_clock_offset_s`` moves them onto the laptop's)."""
+
+PHONE_CLOCK_TOLERANCE_S = 0.5
+"""A first phone sample stamped further than this from the laptop clock at its arrival is a clock offset,
+not latency (the live stream's own delay is tens of milliseconds)."""
+
+
+class PhoneClockError(RuntimeError):
+    """The phone's stamps are far from the laptop clock: ``phone_clock_offset_s`` is wrong."""
+
+
+def check_phone_clock(stream: str, stamp_s: float, arrival_s: float, settings: HandheldSourceSettings) -> None:
+    """Raise :class:`PhoneClockError` if a phone sample's (offset-corrected) stamp is far from its arrival time."""
+    skew_s = arrival_s - stamp_s
+    if abs(skew_s) <= PHONE_CLOCK_TOLERANCE_S:
+        return
+    needed = settings.phone_clock_offset_s + skew_s
+    where = "behind" if skew_s > 0 else "ahead of"
+    raise PhoneClockError(
+        f"the phone's first {stream} sample is stamped {abs(skew_s):.2f} s {where} the laptop clock at its arrival "
+        f"(with phone_clock_offset_s={settings.phone_clock_offset_s:g}): the phone clock is not synchronised, this is not "
+        f"a dropout. Synchronise both clocks (NTP), or pass --robot.phone_clock_offset_s={needed:.3f} and "
+        f"--teleop.phone_clock_offset_s={needed:.3f} (laptop time minus phone time)"
+    )
 
 
 @dataclass(frozen=True)
@@ -121,7 +147,21 @@ class HandheldDevice:
         # Live: the CoinFT tare at rest (1000 samples, about 2.8 s) comes before the first wrench.
         wait_s = 2.0 if self.settings.source == "replay" else 10.0
         deadline = time.monotonic() + wait_s
-        while any(stream.last_time_s is None for stream in self.assembler.streams.values()):
+        unseen_phone_streams = set(PHONE_STREAMS) if self.settings.source == "live" else set()
+        while True:
+            # Where the live path first sees the phone's stamps: a clock offset shows here, before it
+            # reads as a dropout ("silent for 1.00 s") or a missing stream at the first frame.
+            for name in sorted(unseen_phone_streams):
+                stamp_s = self.assembler.streams[name].last_time_s
+                if stamp_s is not None:
+                    unseen_phone_streams.discard(name)
+                    try:
+                        check_phone_clock(name, stamp_s, self.now(), self.settings)
+                    except PhoneClockError:
+                        self._source.stop()
+                        raise
+            if all(stream.last_time_s is not None for stream in self.assembler.streams.values()):
+                break
             if self._source.error is not None:
                 self._source.stop()
                 raise StreamDropout(f"the {self.settings.source} source failed while connecting: {self._source.error}")
@@ -160,33 +200,74 @@ class HandheldDevice:
             except Exception as error:  # a sensor failure, reported as the dropout it is
                 raise StreamDropout(f"the {self.settings.source} source failed: {error}") from error
             frame = self.assembler.assemble(clock_s)
+            self._warn_of_lost_samples(frame)
             frame.rgb, frame.depth_m = resize_rgbd(frame.rgb, frame.depth_m, self.settings.image_height, self.settings.image_width)
             self.last_frame = frame
             return frame
 
 
-_DEVICES: dict[HandheldSourceSettings, tuple[HandheldDevice, int]] = {}
+    def _warn_of_lost_samples(self, frame: HandheldFrame) -> None:
+        """Say when force samples of the stream went into no frame (the dataset card's "lossless" then does not hold)."""
+        period_s = 1.0 / self.settings.fps
+        if frame.block_overflow:
+            logger.warning(
+                "%d CoinFT samples dropped at the frame t=%.3f s: it came %.3f s after the previous frame, more than the "
+                "%d-row wrench block holds (two frame periods, %.2f s). The record loop ran late (see LeRobot's 'Record "
+                "loop is running slower' warning): free the machine's CPU or lower --dataset.fps; %d dropped so far",
+                frame.block_overflow, frame.time_s, frame.since_previous_s, self.assembler.config.block_rows, 2 * period_s,
+                self.assembler.block_overflow,
+            )
+        if frame.skipped_samples:
+            logger.warning(
+                "%d CoinFT samples fall in no frame: %.2f s passed between the frames at t=%.3f s and t=%.3f s (more than "
+                "three frame periods), so the block restarted one period back. Expected once between episodes while "
+                "lerobot-record saves one; inside an episode the record loop stalled and these samples are lost",
+                frame.skipped_samples, frame.since_previous_s, frame.time_s - frame.since_previous_s, frame.time_s,
+            )
+
+
+_DEVICES: dict[HandheldSourceSettings, tuple[HandheldDevice, int, str]] = {}
 _DEVICES_LOCK = threading.Lock()
 
 
-def acquire_device(settings: HandheldSourceSettings) -> HandheldDevice:
-    """The shared device for ``settings`` (created on first use); pair with :func:`release_device`."""
+def _differing_fields(held: HandheldSourceSettings, asked: HandheldSourceSettings) -> list[str]:
+    return [f.name for f in fields(HandheldSourceSettings) if getattr(held, f.name) != getattr(asked, f.name)]
+
+
+def acquire_device(settings: HandheldSourceSettings, side: str = "device") -> HandheldDevice:
+    """The shared device for ``settings`` (created on first use); pair with :func:`release_device`.
+
+    ``side`` (``robot`` or ``teleop``) names the flags in the error. There is one physical device: a
+    second set of settings while one is held is refused, because a second device would never be
+    captured by the robot side and every action would freeze at its first frame.
+    """
     with _DEVICES_LOCK:
-        device, users = _DEVICES.get(settings, (None, 0))
+        held = next(iter(_DEVICES.items()), None)
+        if held is not None and held[0] != settings:
+            held_settings, (_, _, held_side) = held
+            differing = ", ".join(
+                f"--{held_side}.{name}={getattr(held_settings, name)!r} vs --{side}.{name}={getattr(settings, name)!r}"
+                for name in _differing_fields(held_settings, settings)
+            )
+            raise ValueError(
+                f"the robot and the teleoperator are one UMI-FT device but their settings differ: {differing}. "
+                "Give --teleop.* the same values as --robot.* (every device flag, on both sides)"
+            )
+        device, users, first_side = _DEVICES.get(settings, (None, 0, side))
         if device is None:
             device = HandheldDevice(settings)
-        _DEVICES[settings] = (device, users + 1)
+        _DEVICES[settings] = (device, users + 1, first_side)
         return device
 
 
 def release_device(settings: HandheldSourceSettings) -> None:
     """Drop one user; the last one disconnects the device."""
     with _DEVICES_LOCK:
-        device, users = _DEVICES.get(settings, (None, 0))
+        device, users, side = _DEVICES.get(settings, (None, 0, ""))
         if device is None:
             return
         if users <= 1:
             device.disconnect()
             del _DEVICES[settings]
         else:
-            _DEVICES[settings] = (device, users - 1)
+            _DEVICES[settings] = (device, users - 1, side)

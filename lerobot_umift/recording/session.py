@@ -152,6 +152,14 @@ def read_laptop_streams(root: str | Path) -> dict:
     # are ~1.8e9 s, so a relative tolerance would let hours of difference through).
     if len(left["timestamp"]) != len(right["timestamp"]) or not np.allclose(left["timestamp"], right["timestamp"], rtol=0.0, atol=1e-6):
         raise SessionError("coinft_left.csv and coinft_right.csv must hold the same timestamps (one Teensy frame per row)")
+    for finger, table in (("left", left), ("right", right)):
+        bad = ~np.all(np.isfinite(table["wrench"]), axis=1)
+        if bad.any():
+            raise SessionError(
+                f"{finger_csv_path(root, finger).name} has {int(bad.sum())} of {len(bad)} rows without a wrench (recorded "
+                "without a CoinFT calibration): a dataset of them would hold NaN forces. Record again with `umift coinft "
+                "record --left-calibration <left.onnx> --right-calibration <right.onnx> ...`"
+            )
     width_times, width = np.zeros(0), np.zeros(0)
     if (root / "gripper_width.csv").exists():
         table = np.loadtxt(root / "gripper_width.csv", delimiter=",", skiprows=1, ndmin=2)

@@ -1,7 +1,9 @@
 """Configs of the handheld UMI-FT recorder: robot ``umi_ft_handheld`` and teleoperator ``umi_ft_handheld``.
 
-Both describe the same physical device and share one connection; pass the same source flags to
-both (``--robot.source=replay --robot.session=DIR --teleop.source=replay --teleop.session=DIR``).
+Both describe the same physical device and share one connection; pass the same device flags to
+both (``--robot.source=replay --robot.session=DIR --teleop.source=replay --teleop.session=DIR``): the
+connection refuses settings that differ. Record with ``--dataset.reset_time_s=0``: the handheld has
+nothing to reset, and LeRobot 0.6.1 saves each episode only after its reset phase (60 s by default).
 """
 
 from __future__ import annotations

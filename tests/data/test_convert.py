@@ -285,3 +285,46 @@ def test_width_calibration_from_a_clip_or_a_file(tmp_path):
     assert loaded == calibration and "width.json" in source
     with pytest.raises(ConversionError, match="not a video file"):
         width_calibration_for(None, small_config(tmp_path / "c", width_clip=str(tmp_path / "missing.mp4")))
+
+
+def test_a_bad_session_names_itself_and_the_card_counts_only_saved_episodes(tmp_path, hf_home):
+    import re
+
+    from lerobot_umift.data.converter import ConversionError
+
+    sessions = tmp_path / "sessions"
+    write_session(sessions / "s0", synthetic_session(duration_s=1.5))
+    bad = synthetic_session(duration_s=1.5)
+    bad.width_times_s, bad.width_m = np.zeros(0), np.zeros(0)  # no width file, and no ArUco tags to read one from
+    write_session(sessions / "s1", bad)
+    write_session(sessions / "s2", synthetic_session(duration_s=1.5, seed=2))
+    with pytest.raises(ConversionError, match=r"^s1: the session has no gripper_width.csv"):
+        convert([sessions], small_config(tmp_path / "ds"), progress=False)
+    dataset = load_dataset("local/converted", tmp_path / "ds")
+    card = (tmp_path / "ds" / "README.md").read_text()
+    assert dataset.num_episodes == 1
+    assert re.search(r"- Episodes: (\d+);", card).group(1) == "1"
+
+
+def test_a_session_without_calibrated_wrenches_is_refused_by_convert(tmp_path, hf_home):
+    from lerobot_umift.data.converter import ConversionError
+
+    session = synthetic_session(duration_s=1.0)
+    session.wrench_left[:], session.wrench_right[:] = np.nan, np.nan
+    write_session(tmp_path / "sessions" / "s0", session)
+    with pytest.raises(ConversionError, match=r"s0: .*without a CoinFT calibration.*umift coinft record --left-calibration"):
+        convert([tmp_path / "sessions" / "s0"], small_config(tmp_path / "ds"), progress=False)
+
+
+def test_the_hub_card_carries_our_card_body(tmp_path, hf_home):
+    """LeRobot's push_to_hub pushes its own card over README.md; its dataset_description must hold ours."""
+    from lerobot.datasets.utils import create_lerobot_dataset_card
+
+    from lerobot_umift.data.dataset_card import hub_card_kwargs
+
+    write_session(tmp_path / "sessions" / "s0", synthetic_session(duration_s=1.0))
+    convert([tmp_path / "sessions" / "s0"], small_config(tmp_path / "ds"), progress=False)
+    dataset = load_dataset("local/converted", tmp_path / "ds")
+    card = str(create_lerobot_dataset_card(dataset_info=dataset.meta.info, repo_id="local/converted", **hub_card_kwargs(tmp_path / "ds")))
+    assert "wrench_block.RR.<column>" in card and "Force samples kept" in card
+    assert "umi-ft" in card and card.count("\n---\n") >= 1

@@ -153,3 +153,43 @@ def test_keep_wrench_block_copies_the_full_rate_record(raw_dataset, tmp_path):
     assert kept.meta.features[F.WRENCH_BLOCK_KEY]["shape"] == source.meta.features[F.WRENCH_BLOCK_KEY]["shape"]
     for index in (0, 27):
         torch.testing.assert_close(kept[index][F.WRENCH_BLOCK_KEY], source[index][F.WRENCH_BLOCK_KEY], equal_nan=True)
+
+
+def test_a_late_frame_keeps_the_force_stream_in_recorded_order():
+    """lerobot-record stamps frames frame_index / fps; a block's dt_s is relative to the real (late) capture."""
+    from lerobot_umift.labels.dataset import SourceTable, _stream, policy_windows
+    from lerobot_umift.recording.alignment import index_at_or_before, unblock
+    from lerobot_umift.recording.assembler import AssemblerConfig, FrameAssembler
+
+    assembler = FrameAssembler(AssemblerConfig(fps=10.0))
+    t0 = 1000.0
+    times = t0 + np.arange(0, 3, 1 / 360)
+    assembler.streams["wrench"].extend(times, np.repeat(np.arange(len(times), dtype=np.float32)[:, None], 12, axis=1))
+    phone = t0 + np.arange(0, 3, 1 / 60)
+    assembler.streams["rgb"].extend(phone, [np.zeros((4, 4, 3), np.uint8)] * len(phone))
+    assembler.streams["depth"].extend(phone, [np.zeros((4, 4), np.float32)] * len(phone))
+    assembler.streams["pose"].extend(phone, [np.eye(4)] * len(phone))
+    assembler.streams["width"].extend(phone, [0.05] * len(phone))
+    captures = t0 + 0.5 + np.array([0.0, 0.1, 0.2, 0.35, 0.45, 0.55, 0.65])  # the fourth tick is 50 ms late
+    frames = [assembler.assemble(float(t)) for t in captures]
+    blocks = np.stack([f.wrench_block for f in frames]).astype(float)
+    state = np.stack([f.state for f in frames]).astype(float)
+    stamps = np.arange(len(frames)) / 10.0  # lerobot-record's timestamp
+    table = SourceTable(state=state, block=blocks, episode=np.zeros(len(frames), int), frame=np.arange(len(frames)),
+                        timestamp=stamps, raw_layout=True)
+    sample_times, values = _stream(table, np.arange(len(frames)))
+    recorded = np.concatenate([b[~np.isnan(b[:, 0]), 1] for b in blocks])
+    assert np.array_equal(values[:, 0], recorded) and np.all(np.diff(recorded) == 1)  # recorded order, no gap
+    assert np.all(np.diff(sample_times) > 0)
+    for k, frame in enumerate(frames):
+        # Each frame's newest sample is the latest at or before its timestamp (what the labels and windows read).
+        newest = frame.wrench_block[~np.isnan(frame.wrench_block[:, 0])][-1, 1]
+        assert values[index_at_or_before(sample_times, stamps[k]), 0] == newest
+        if k:
+            assert sample_times[values[:, 0] == frame.wrench_block[0, 1]][0] > stamps[k - 1]
+    # On-time frames keep frame time + dt_s; only the late one is fitted into its period.
+    on_time = np.concatenate([stamps[k] + b[~np.isnan(b[:, 0]), 0] for k, b in enumerate(blocks) if k != 3])
+    assert np.allclose(np.delete(sample_times, np.flatnonzero(np.isin(values[:, 0], blocks[3, :, 1]))), on_time)
+    assert np.array_equal(unblock(blocks, stamps)[0], sample_times)  # plot-episode reads the same stream
+    windows = policy_windows(table)
+    assert np.array_equal(windows[:, -1, 0], state[:, 10])  # the window ends at the frame's own newest sample

@@ -59,6 +59,20 @@ def test_unblock_restores_the_stream():
     assert np.allclose(restored, values[:count]) and np.allclose(restored_times, times[:count], atol=1e-5)
 
 
+def test_unblock_leaves_on_time_blocks_exactly_where_they_were():
+    """Frames on a 0.1 s grid with a 360 Hz stream whose samples fall on the frame times: a block's oldest
+    sample sits one period back once its float32 dt_s is rounded, which is on time, not a late capture
+    (such blocks were rescaled once, shifting every simulated recording's labels)."""
+    times = np.arange(1, 361) / 360.0
+    values = np.random.default_rng(1).normal(size=(360, 12)).astype(np.float32)
+    frame_times = np.arange(1, 11) / 10.0
+    blocks = np.stack([wrench_block(times, values, t, t - 0.1, 54)[0] for t in frame_times])
+    assert np.nanmin(blocks[1:, :, 0]) <= -0.1 + 1e-9  # the rounding that reaches one period back
+    restored_times, _ = unblock(blocks, frame_times)
+    expected = (blocks[:, :, 0].astype(float) + frame_times[:, None])[~np.isnan(blocks[:, :, 0])]
+    np.testing.assert_array_equal(restored_times, expected)
+
+
 def test_clock_offset_is_recovered_from_a_shared_event():
     t = np.arange(0, 4, 1 / 360.0)
     bump = np.exp(-((t - 2.0) ** 2) / 0.001)

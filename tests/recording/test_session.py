@@ -20,6 +20,14 @@ def test_session_round_trip_with_clock_offset(tmp_path):
     assert np.allclose(loaded.wrench_left, session.wrench_left, atol=1e-4)
     assert np.allclose(loaded.wrench_times_s, session.wrench_times_s, atol=1e-6)
     assert np.allclose(loaded.pose_times_s, session.pose_times_s)  # phone clock converted back
+    # On disk the phone's stamps are its own clock: laptop = phone + offset, so phone = laptop - 0.25 s.
+    import json
+
+    on_disk = json.loads((tmp_path / "s" / "phone" / "poses.json").read_text())["poseTimes"]
+    assert np.allclose(on_disk, session.pose_times_s - 0.25)
+    rgb_on_disk = json.loads((tmp_path / "s" / "phone" / "rgb_times.json").read_text())["times"]
+    assert np.allclose(rgb_on_disk, session.rgb_times_s - 0.25)
+    assert np.allclose(loaded.rgb_times_s, session.rgb_times_s)
     assert np.allclose(loaded.world_T_camera, session.world_T_camera)
     assert loaded.rgb.shape == session.rgb.shape
     assert np.abs(loaded.rgb.astype(int) - session.rgb).mean() < 8  # mp4 is lossy
@@ -114,3 +122,12 @@ def test_a_frame_catches_the_replay_up_when_its_feeder_thread_lags(tmp_path):
     assert source.pushed["wrench"] == due.sum()
     assert assembler.streams["wrench"].last_time_s == session.wrench_times_s[due][-1]
     assert frame.time_s == clock_s
+
+
+def test_a_session_recorded_without_calibration_is_refused_with_the_command(tmp_path):
+    """`umift coinft record` without calibrations leaves the wrench cells empty: they would convert into NaN forces."""
+    session = synthetic_session(duration_s=0.5)
+    session.wrench_left[:] = np.nan
+    write_session(tmp_path / "s", session)
+    with pytest.raises(SessionError, match=r"coinft_left.csv has \d+ of \d+ rows without a wrench.*umift coinft record --left-calibration .* --right-calibration"):
+        read_session(tmp_path / "s")

@@ -24,7 +24,9 @@ def sample_indices(blocks: np.ndarray) -> np.ndarray:
     return np.round((values[:, 6] - 0.5 * values[:, 5]) / 0.01).astype(int)
 
 
-def record(tmp_path: Path, session_dir: Path, episodes: int, extra_env: dict | None = None) -> subprocess.CompletedProcess:
+def record(
+    tmp_path: Path, session_dir: Path, episodes: int, extra_env: dict | None = None, reset_time_s: float = 0.5
+) -> subprocess.CompletedProcess:
     device = [f"--{side}.session={session_dir}" for side in ("robot", "teleop")]
     device += [f"--{side}.{k}={v}" for side in ("robot", "teleop") for k, v in (("image_height", 48), ("image_width", 64))]
     command = [
@@ -37,7 +39,7 @@ def record(tmp_path: Path, session_dir: Path, episodes: int, extra_env: dict | N
         "--dataset.single_task=wipe the whiteboard",
         f"--dataset.num_episodes={episodes}",
         "--dataset.episode_time_s=1",
-        "--dataset.reset_time_s=0.5",
+        f"--dataset.reset_time_s={reset_time_s}",
         "--dataset.fps=10",
         "--dataset.push_to_hub=false",
         "--play_sounds=false",
@@ -112,6 +114,27 @@ def test_a_device_dropout_keeps_the_saved_episodes(tmp_path, hf_home):
     dataset = LeRobotDataset("local/umift_handheld", root=tmp_path / "dataset")
     assert dataset.num_episodes == 1
     # The first episode, whole: 1 s at 10 fps (fewer frames when the loop overruns on a loaded machine), every one readable.
+    states = np.stack([dataset[i]["observation.state"].numpy() for i in range(dataset.num_frames)])
+    assert 5 <= len(states) <= 10 and np.all(np.isfinite(states[:, :STATE_DIM]))
+
+
+def test_a_dropout_in_the_reset_phase_keeps_the_episode_just_recorded(tmp_path, hf_home):
+    """LeRobot saves an episode only after its reset phase; a dropout there must not lose it."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    session = synthetic_session(duration_s=30.0)
+    cut = session.wrench_times_s < session.wrench_times_s[0] + 1.6  # episode 0: 0.1 .. 1.1 s, reset: 1.1 .. 3.1 s
+    session.wrench_times_s, session.wrench_left, session.wrench_right = (
+        session.wrench_times_s[cut],
+        session.wrench_left[cut],
+        session.wrench_right[cut],
+    )
+    session_dir = write_session(tmp_path / "session", session)
+    result = record(tmp_path, session_dir, episodes=3, reset_time_s=2)
+    assert result.returncode != 0  # the next episode stops on the dropout
+    assert "dropped out during lerobot-record's reset phase: the episode just recorded is still saved" in result.stderr
+    dataset = LeRobotDataset("local/umift_handheld", root=tmp_path / "dataset")
+    assert dataset.num_episodes == 1
     states = np.stack([dataset[i]["observation.state"].numpy() for i in range(dataset.num_frames)])
     assert 5 <= len(states) <= 10 and np.all(np.isfinite(states[:, :STATE_DIM]))
 
