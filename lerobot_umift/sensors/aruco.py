@@ -61,7 +61,9 @@ class WidthCalibration:
     closed_distance_px: float
     open_distance_px: float
     closed_width_m: float = 0.0
-    open_width_m: float = 0.11  # SPEC 4: the WSG50 stroke is 0..110 mm; UMI-FT fingers match it
+    # the WSG 50-110 opens 0..110 mm (its datasheet; the "110" of its name), and the handheld matches it:
+    # measure your own fully open width if the fingers differ
+    open_width_m: float = 0.11
 
     def __post_init__(self) -> None:
         if not self.open_distance_px - self.closed_distance_px > 1.0:
