@@ -14,18 +14,11 @@ from lerobot_umift.deploy.arm import CompliantArm
 from lerobot_umift.hardware import UR5eError
 from lerobot_umift.hardware.fake_wsg50 import FakeWSG50Server
 
+from . import test_real_backend
 from .fake_rtde import FakeUR
-from .test_real_backend import TCP, SteadyWrenches, rig_backend
+from .test_real_backend import TCP, SteadyWrenches
 
-
-@pytest.fixture()
-def rig():
-    robot = FakeUR()
-    wrenches = SteadyWrenches()
-    with FakeWSG50Server() as gripper_server:
-        backend = rig_backend(robot, gripper_server, wrenches)
-        yield backend, robot, gripper_server, wrenches
-        backend.disconnect()
+rig = test_real_backend.rig  # the same fake UR5e + WSG50 rig fixture
 
 
 def assert_released(backend, robot: FakeUR, gripper_server: FakeWSG50Server, wrenches: SteadyWrenches) -> None:

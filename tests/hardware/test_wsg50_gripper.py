@@ -71,15 +71,20 @@ def thread_failed(gripper: WSG50Gripper) -> bool:
     return False
 
 
+def close_then_lose_a_reply(gripper: WSG50Gripper, server: FakeWSG50Server) -> None:
+    """Start closing at a script speed, then lose one reply: the thread stops on a timeout, the socket stays open."""
+    gripper.start()
+    gripper.set_velocity(-20.0)
+    wait_for(lambda: server.fingers.motion_id is not None)
+    server.inject("silent")
+    wait_for(lambda: thread_failed(gripper))
+
+
 def test_hold_after_the_thread_failed_still_stops_a_script_speed():
     with FakeWSG50Server(script_loaded=True, fingers=FakeFingers(width_mm=100.0, referenced=True)) as server:
         gripper = script_gripper(server)
-        gripper.start()
         try:
-            gripper.set_velocity(-20.0)
-            wait_for(lambda: server.fingers.motion_id is not None)
-            server.inject("silent")  # one lost reply: the thread stops on a timeout, the socket stays open
-            wait_for(lambda: thread_failed(gripper))
+            close_then_lose_a_reply(gripper, server)
             assert gripper.client.connected
             sent_before = len(server.commands(proto.SCRIPT_SPEED_ID))
             gripper.hold()
@@ -94,12 +99,8 @@ def test_hold_after_the_thread_failed_still_stops_a_script_speed():
 def test_a_failed_stop_after_the_thread_failed_is_logged(caplog):
     with FakeWSG50Server(script_loaded=True, fingers=FakeFingers(width_mm=100.0, referenced=True)) as server:
         gripper = script_gripper(server)
-        gripper.start()
         try:
-            gripper.set_velocity(-20.0)
-            wait_for(lambda: server.fingers.motion_id is not None)
-            server.inject("silent")
-            wait_for(lambda: thread_failed(gripper))
+            close_then_lose_a_reply(gripper, server)
             server.inject("silent")  # the stop's reply is lost too
             with caplog.at_level(logging.ERROR, logger="lerobot_umift.hardware.wsg50_gripper"):
                 gripper.hold()  # the thread's error is what the caller gets, at its next read

@@ -2,23 +2,14 @@
 
 from __future__ import annotations
 
-import asyncio
-import base64
 import logging
-import socket
-import threading
 import time
-from pathlib import Path
 
-import numpy as np
 import pytest
 
 from lerobot_umift.recording.device import HandheldDevice, HandheldSourceSettings, PhoneClockError, check_phone_clock
 from lerobot_umift.recording.session import write_session
 from lerobot_umift.recording.synthetic import synthetic_session
-
-SHARED_ONNX = Path(__file__).resolve().parents[3] / "shared" / "data" / "coinft" / "NFT4_MLP_5L_norm_L2.onnx"
-
 
 @pytest.fixture(scope="module")
 def session_dir(tmp_path_factory):
@@ -73,71 +64,3 @@ def test_phone_clock_check_names_the_offset_flag():
     check_phone_clock("rgb", 100.0, 100.3, settings)  # latency, not an offset
     with pytest.raises(PhoneClockError, match=r"ahead of.*--robot.phone_clock_offset_s=-0.800 and --teleop.phone_clock_offset_s=-0.800"):
         check_phone_clock("pose", 101.0, 100.0, settings)
-
-
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
-class SkewedPhone(threading.Thread):
-    """A phone streaming rgb, depth and pose at 30 Hz with its clock ``skew_s`` behind the laptop's."""
-
-    def __init__(self, port: int, skew_s: float) -> None:
-        super().__init__(daemon=True)
-        self.port, self.skew_s = port, skew_s
-        self.stop = threading.Event()
-
-    def run(self) -> None:
-        asyncio.run(self._run())
-
-    async def _run(self) -> None:
-        import cv2
-        import socketio
-
-        client = socketio.AsyncClient()
-        while not self.stop.is_set():
-            try:
-                await client.connect(f"http://127.0.0.1:{self.port}", transports=["websocket"], wait_timeout=2)
-                break
-            except socketio.exceptions.ConnectionError:
-                await asyncio.sleep(0.05)
-        image = base64.b64encode(cv2.imencode(".png", np.zeros((240, 320, 3), np.uint8))[1].tobytes()).decode()
-        depth = base64.b64encode(np.full((240, 320), 0.4, dtype="<f4").tobytes()).decode()
-        while not self.stop.is_set():
-            stamp = time.time() - self.skew_s
-            await client.emit("rgb", {"image": image, "timestamp": stamp})
-            await client.emit("depth", {"depth": depth, "timestamp": stamp})
-            await client.emit("pose", {"transform": np.eye(4).reshape(-1).tolist(), "timestamp": stamp})
-            await client.emit("width", {"width_m": 0.05, "timestamp": stamp})
-            await asyncio.sleep(1 / 30)
-        await client.disconnect()
-
-
-@pytest.mark.timeout(60)
-def test_an_unsynchronised_phone_is_named_as_a_clock_offset_at_connect():
-    from lerobot_umift.sensors.coinft.emulator import EmulatedCoinFT
-
-    if not SHARED_ONNX.is_file():
-        pytest.skip(f"public CoinFT calibration not found at {SHARED_ONNX}")
-    port = _free_port()
-    with EmulatedCoinFT() as coinft:
-        settings = HandheldSourceSettings(
-            source="live", coinft_port=coinft.port, left_calibration=str(SHARED_ONNX), right_calibration=str(SHARED_ONNX),
-            phone_port=port, coinft_frame_timeout_s=3.0, wrench_stale_after_s=3.0,
-        )
-        phone = SkewedPhone(port, skew_s=1.0)
-        phone.start()
-        device = HandheldDevice(settings)
-        try:
-            with pytest.raises(PhoneClockError) as error:
-                device.connect()
-        finally:
-            phone.stop.set()
-            device.disconnect()
-            phone.join(timeout=5)
-    message = str(error.value)
-    assert "behind the laptop clock" in message and "not a dropout" in message
-    measured = float(message.split("--robot.phone_clock_offset_s=")[1].split(" ")[0])
-    assert measured == pytest.approx(1.0, abs=0.3)

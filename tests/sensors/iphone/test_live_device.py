@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import socketio
 
-from lerobot_umift.recording.device import HandheldDevice, HandheldSourceSettings
+from lerobot_umift.recording.device import HandheldDevice, HandheldSourceSettings, PhoneClockError
 from lerobot_umift.sensors.aruco import CameraIntrinsics, WidthCalibration, render_tag_scene
 from lerobot_umift.sensors.coinft.emulator import EmulatedCoinFT
 
@@ -42,11 +42,13 @@ def tags(width_m: float) -> str:
 
 
 class Phone(threading.Thread):
-    """A phone streaming rgb (finger tags), depth and pose at 30 Hz, stamped with its (synchronised) clock."""
+    """A phone streaming rgb (finger tags), depth and pose at 30 Hz, stamped with its clock: synchronised,
+    or ``clock_skew_s`` behind the laptop's."""
 
-    def __init__(self, port: int) -> None:
+    def __init__(self, port: int, clock_skew_s: float = 0.0) -> None:
         super().__init__(daemon=True)
         self.port = port
+        self.clock_skew_s = clock_skew_s
         self.stop = threading.Event()
         self.sent: list[tuple[float, float, float]] = []  # (time, width, pose x)
         self.images = [tags(w) for w in WIDTHS_M]
@@ -65,7 +67,7 @@ class Phone(threading.Thread):
                 await asyncio.sleep(0.05)
         i = 0
         while not self.stop.is_set():
-            now = time.time()
+            now = time.time() - self.clock_skew_s
             k = (i // 15) % len(WIDTHS_M)  # hold each width for half a second
             pose = np.eye(4)
             pose[0, 3] = 0.001 * i
@@ -126,6 +128,32 @@ def test_live_source_records_frames_from_the_coinft_and_the_phone(tmp_path):
     span_s = frames[-1].time_s - frames[0].time_s
     assert 0.85 * 360 <= np.sum(counts[1:]) / span_s <= 1.15 * 360
     assert np.allclose(frames[-1].state[10:22], frames[-1].wrench_block[valid][-1, 1:], atol=1e-6)
+
+
+@pytest.mark.timeout(60)
+def test_an_unsynchronised_phone_is_named_as_a_clock_offset_at_connect():
+    if not SHARED_ONNX.is_file():
+        pytest.skip(f"public CoinFT calibration not found at {SHARED_ONNX}")
+    port = free_port()
+    with EmulatedCoinFT() as coinft:
+        settings = HandheldSourceSettings(
+            source="live", coinft_port=coinft.port, left_calibration=str(SHARED_ONNX), right_calibration=str(SHARED_ONNX),
+            phone_port=port, coinft_frame_timeout_s=LOADED_MACHINE_SILENCE_S, wrench_stale_after_s=LOADED_MACHINE_SILENCE_S,
+        )
+        phone = Phone(port, clock_skew_s=1.0)
+        phone.start()
+        device = HandheldDevice(settings)
+        try:
+            with pytest.raises(PhoneClockError) as error:
+                device.connect()
+        finally:
+            phone.stop.set()
+            device.disconnect()
+            phone.join(timeout=5)
+    message = str(error.value)
+    assert "behind the laptop clock" in message and "not a dropout" in message
+    measured = float(message.split("--robot.phone_clock_offset_s=")[1].split(" ")[0])
+    assert measured == pytest.approx(1.0, abs=0.3)
 
 
 def test_live_without_calibrations_names_the_fix():
