@@ -564,6 +564,21 @@ def with_time_axis(batch: dict[str, Tensor]) -> dict[str, Tensor]:
     return {k: (v.unsqueeze(1) if k in ndim and v.ndim == ndim[k] - 1 else v) for k, v in batch.items()}
 
 
+TRAINED_WEIGHTS_FILE = "acp_umift_trained_weights.safetensors"
+"""The optimised weights an EMA policy's average follows, kept in a checkpoint's ``training_state`` for a resume."""
+
+
+def checkpoint_training_state_dir(pretrained_dir: Path) -> Path | None:
+    """``<step>/training_state`` when ``pretrained_dir`` is ``checkpoints/<step>/pretrained_model`` of lerobot-train, else None."""
+    from lerobot.utils.constants import CHECKPOINTS_DIR, PRETRAINED_MODEL_DIR, TRAINING_STATE_DIR
+
+    pretrained_dir = Path(pretrained_dir)
+    step_dir = pretrained_dir.parent
+    if pretrained_dir.name != PRETRAINED_MODEL_DIR or step_dir.parent.name != CHECKPOINTS_DIR:
+        return None
+    return step_dir / TRAINING_STATE_DIR
+
+
 class AcpUmiftPolicy(PreTrainedPolicy):
     """ACP (and its DP baselines): observations in, the 21-D absolute action the compliance controllers execute out."""
 
@@ -618,8 +633,9 @@ class AcpUmiftPolicy(PreTrainedPolicy):
     def update(self) -> None:
         """After each optimiser step (``lerobot-train`` calls it): move the weight average towards the weights.
 
-        A checkpoint holds the average only, so ``lerobot-train --resume=true`` goes on training
-        from the averaged weights; the average's warm-up goes on from its saved update count.
+        A ``lerobot-train`` checkpoint holds both (the average as the model, the trained weights in its
+        ``training_state``), so ``--resume=true`` goes on exactly; the average's warm-up goes on from its
+        saved update count.
         """
         if self.ema_model is None:
             return
@@ -627,17 +643,30 @@ class AcpUmiftPolicy(PreTrainedPolicy):
         update_average(self.ema_model, self.model, self.config.ema_schedule.decay(self.ema_updates))
 
     def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:
-        """Checkpoints hold one set of weights, ``model.*``: the weight average when EMA is on."""
+        """A pretrained model holds one set of weights, ``model.*``: the weight average when EMA is on.
+
+        Inside a ``lerobot-train`` checkpoint (``checkpoints/<step>/pretrained_model``) the trained weights
+        the average follows go to the checkpoint's ``training_state`` as well, so that ``--resume=true``
+        goes on optimising them rather than the average (a pushed or copied ``pretrained_model`` does not
+        carry them).
+        """
         from safetensors.torch import save_file
 
         from huggingface_hub.constants import SAFETENSORS_SINGLE_FILE
 
         self.config._save_pretrained(save_directory)
         state = state_dict if state_dict is not None else self.state_dict()
-        weights = {k: v for k, v in state.items() if k.startswith("model.")}
+        trained = {k: v for k, v in state.items() if k.startswith("model.")}
+        weights = trained
         if self.ema_model is not None:
             average = {k: v for k, v in state.items() if k.startswith("ema_model.")}
-            weights = {k: average.get("ema_" + k, v) for k, v in weights.items()}
+            weights = {k: average.get("ema_" + k, v) for k, v in trained.items()}
+            training_state = checkpoint_training_state_dir(Path(save_directory))
+            if training_state is not None:
+                training_state.mkdir(parents=True, exist_ok=True)
+                save_file(
+                    {k: v.detach().contiguous().cpu() for k, v in trained.items()}, str(training_state / TRAINED_WEIGHTS_FILE)
+                )
         save_file({k: v.detach().contiguous().cpu() for k, v in weights.items()}, str(Path(save_directory) / SAFETENSORS_SINGLE_FILE))
 
     @classmethod
@@ -665,6 +694,13 @@ class AcpUmiftPolicy(PreTrainedPolicy):
             logger.info("acp_umift checkpoint %s predates the saved EMA update count: a resumed average warms up again", model_file)
         if model.ema_model is not None:
             model.ema_model.load_state_dict(model.model.state_dict())
+            training_state = checkpoint_training_state_dir(Path(model_file).parent)
+            if training_state is not None and (training_state / TRAINED_WEIGHTS_FILE).is_file():
+                # a lerobot-train checkpoint: the optimised weights go on from where they were, the
+                # average from the saved average (a checkpoint written before these were kept: both
+                # start from the average)
+                trained = load_file(str(training_state / TRAINED_WEIGHTS_FILE), device="cpu")
+                model.model.load_state_dict({k.removeprefix("model."): v for k, v in trained.items()}, strict=False)
         return model
 
     def get_optim_params(self) -> list[dict]:

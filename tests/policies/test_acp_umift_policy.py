@@ -493,6 +493,42 @@ def test_ema_follows_the_trained_weights_and_is_what_acts_and_is_saved(tmp_path)
         torch.testing.assert_close(loaded.ema_model.state_dict()[key], decay * before[key] + (1 - decay) * trained[key].detach())
 
 
+def test_a_training_checkpoint_resumes_the_trained_weights_not_the_average(tmp_path):
+    """lerobot-train --resume=true loads ``checkpoints/<step>/pretrained_model``: the weights it optimises
+    must be the ones it was optimising, while the model that acts (and is pushed) holds the average."""
+    from safetensors.torch import load_file
+
+    from lerobot_policy_acp_umift import AcpUmiftPolicy
+
+    policy = _policy()
+    with torch.no_grad():  # the weights drift away from their average, as training makes them
+        for parameter in policy.model.parameters():
+            parameter.add_(0.05)
+    policy.update()
+    name = "unet.final_conv.1.weight"
+    trained, average = policy.model.state_dict()[name].clone(), policy.ema_model.state_dict()[name].clone()
+    assert not torch.allclose(trained, average)
+
+    checkpoint = tmp_path / "checkpoints" / "000010" / "pretrained_model"
+    policy.save_pretrained(checkpoint)
+    torch.testing.assert_close(load_file(checkpoint / "model.safetensors")["model." + name], average)
+    resumed = AcpUmiftPolicy.from_pretrained(checkpoint)
+    torch.testing.assert_close(resumed.model.state_dict()[name], trained)
+    torch.testing.assert_close(resumed.ema_model.state_dict()[name], average)
+    assert resumed.ema_updates == 1
+    # through lerobot-train's ``last`` link too
+    (tmp_path / "checkpoints" / "last").symlink_to("000010")
+    via_last = AcpUmiftPolicy.from_pretrained(tmp_path / "checkpoints" / "last" / "pretrained_model")
+    torch.testing.assert_close(via_last.model.state_dict()[name], trained)
+
+    # a pretrained_model outside a checkpoint (pushed, copied) holds the average alone, and loads it into both
+    policy.save_pretrained(tmp_path / "release")
+    assert not (tmp_path / "training_state").exists()
+    released = AcpUmiftPolicy.from_pretrained(tmp_path / "release")
+    torch.testing.assert_close(released.model.state_dict()[name], average)
+    torch.testing.assert_close(released.ema_model.state_dict()[name], average)
+
+
 def test_without_ema_the_trained_weights_act():
     policy = _policy(use_ema=False)
     assert policy.ema_model is None and policy.acting_model is policy.model

@@ -142,6 +142,38 @@ def test_lerobot_train_fine_tunes_a_checkpoint_with_the_pose_left_in_metres(data
     assert action.shape == (1, F.ACP_ACTION_DIM) and torch.all(torch.isfinite(action))
 
 
+def test_a_resumed_training_goes_on_from_the_trained_weights(datasets, tmp_path):
+    """``lerobot-train --resume=true`` from a checkpoint: its ``training_state`` holds the optimised weights
+    beside the average the model holds, and the resumed run writes both again (they used to restart from the
+    average). Which weights a resume loads is ``test_a_training_checkpoint_resumes_the_trained_weights_not_the_average``."""
+    from safetensors.torch import load_file
+
+    env = _env(tmp_path)
+    out = tmp_path / "run"
+    command = [
+        str(LEROBOT_TRAIN), "--policy.type=acp_umift", "--policy.push_to_hub=false", "--policy.device=cpu",
+        "--dataset.repo_id=local/labelled", f"--dataset.root={datasets / 'labelled'}", "--steps=2", "--batch_size=2",
+        "--num_workers=0", "--save_freq=2", f"--output_dir={out}", "--wandb.enable=false", "--seed=3",
+        # no warm-up and a large rate, so that the weights leave their (lagging) average within 2 steps
+        *_flags({"ema_power": 0.5, "scheduler_warmup_steps": 0, "optimizer_lr": 1e-2}),
+    ]
+    result = subprocess.run(command, env=env, capture_output=True, text=True, timeout=240)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-5000:]
+    step = out / "checkpoints" / "000002"
+    trained = load_file(step / "training_state" / "acp_umift_trained_weights.safetensors")
+    average = load_file(step / "pretrained_model" / "model.safetensors")
+    assert trained.keys() == average.keys()
+    assert any(not torch.allclose(trained[k], average[k]) for k in trained if trained[k].is_floating_point())
+    command = [
+        str(LEROBOT_TRAIN), f"--config_path={out / 'checkpoints' / 'last' / 'pretrained_model' / 'train_config.json'}",
+        "--resume=true", "--steps=4",
+    ]
+    result = subprocess.run(command, env=env, capture_output=True, text=True, timeout=240)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-5000:]
+    resumed = load_file(out / "checkpoints" / "000004" / "training_state" / "acp_umift_trained_weights.safetensors")
+    assert any(not torch.equal(resumed[k], trained[k]) for k in resumed if resumed[k].is_floating_point())
+
+
 def test_lerobot_eval_runs_the_checkpoint_in_the_wiping_sim(acp_checkpoint, tmp_path):
     pytest.importorskip("lerobot_env_umift")
     out = tmp_path / "eval"
