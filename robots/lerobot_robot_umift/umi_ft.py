@@ -98,16 +98,11 @@ class UmiFt(Robot):
         )
 
     def real_backend_config(self):
-        """The real backend's parts: the UR5e, the WSG50 and its force limit (refused above the grasp-axis limit)."""
+        """The real backend's parts: the UR5e, the WSG50 and its force limit (``UmiFtConfig`` has already
+        refused a force limit above the grasp-axis safety limit that :meth:`real_loop_config` applies)."""
         from lerobot_umift.hardware import RealBackendConfig
         from lerobot_umift.hardware.wsg50_client import WSG50Config
 
-        grasp_limit_n = self.real_loop_config().safety.grasp_axis_limit_n
-        if self.config.gripper_force_limit_n > grasp_limit_n:
-            raise ValueError(
-                f"umi_ft --robot.gripper_force_limit_n={self.config.gripper_force_limit_n:g} N is above the grasp-axis "
-                f"safety limit {grasp_limit_n:g} N: every contact would squeeze past the safety stop; lower it"
-            )
         return RealBackendConfig(
             arm=self._ur5e_config(),
             gripper=WSG50Config(host=self.config.wsg_host, port=self.config.wsg_port),

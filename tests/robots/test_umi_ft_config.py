@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from lerobot_robot_umift import UmiFtConfig
+from lerobot_robot_umift import UmiFt, UmiFtConfig
 
 REAL = {"backend": "real", "ur_host": "10.0.0.2"}
 
@@ -41,3 +41,6 @@ def test_bad_values_are_refused_naming_the_flag(overrides, message):
 def test_a_raised_grasp_axis_limit_allows_a_matching_force_limit():
     config = UmiFtConfig(**REAL, grasp_axis_limit_n=50.0, gripper_force_limit_n=40.0)
     assert config.gripper_force_limit_n == 40.0
+    robot = UmiFt(config)  # what the deployed loop stops at is the limit the config was checked against
+    assert robot.real_backend_config().gripper_force_limit_n == 40.0
+    assert robot.real_loop_config().safety.grasp_axis_limit_n == 50.0
