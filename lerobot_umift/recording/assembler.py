@@ -36,11 +36,24 @@ def resize_rgbd(rgb: np.ndarray, depth: np.ndarray, height: int, width: int) -> 
 
 
 class StreamDropout(RuntimeError):
-    """A sensor stream stopped delivering: the episode cannot continue."""
+    """A sensor stream stopped delivering: the episode cannot continue.
+
+    ``stream`` names the stream that went silent (one of :data:`STREAM_NAMES`), where one did.
+    """
+
+    def __init__(self, message: str, stream: str | None = None) -> None:
+        super().__init__(message)
+        self.stream = stream
 
 
 STREAM_NAMES = ("rgb", "depth", "pose", "width", "wrench")
 """The streams a frame is assembled from."""
+
+PHONE_STREAM_NAMES = ("rgb", "depth", "pose", "width")
+"""The streams that come from the phone (the width from its images' finger tags, or its own events)."""
+
+DEFAULT_PHONE_STALE_AFTER_S = 0.5
+"""A frame whose newest phone image, depth, pose or width is older than this is a dropout (15 messages at 30 Hz)."""
 
 DEFAULT_WRENCH_STALE_AFTER_S = 0.1
 """A frame whose newest finger wrench is older than this is a dropout (36 samples at 360 Hz)."""
@@ -67,13 +80,18 @@ class AssemblerConfig:
     fps: float = 10.0
     wrench_rate_hz: float = 360.0
     camera_T_tcp: tuple[tuple[float, ...], ...] = tuple(map(tuple, public_camera_T_tcp()))
-    stale_after_s: tuple[tuple[str, float], ...] = (("rgb", 0.5), ("depth", 0.5), ("pose", 0.5), ("width", 0.5), ("wrench", DEFAULT_WRENCH_STALE_AFTER_S))
+    stale_after_s: tuple[tuple[str, float], ...] = (
+        *((name, DEFAULT_PHONE_STALE_AFTER_S) for name in PHONE_STREAM_NAMES),
+        ("wrench", DEFAULT_WRENCH_STALE_AFTER_S),
+    )
 
-    def with_stale_after(self, name: str, seconds: float) -> AssemblerConfig:
-        """This config with one stream's dropout limit replaced."""
-        if name not in STREAM_NAMES:
-            raise ValueError(f"unknown stream {name!r}: choose one of {STREAM_NAMES}")
-        return replace(self, stale_after_s=tuple((n, seconds if n == name else s) for n, s in self.stale_after_s))
+    def with_stale_after(self, names: str | tuple[str, ...], seconds: float) -> AssemblerConfig:
+        """This config with the dropout limit of one stream, or of each of several, replaced."""
+        names = (names,) if isinstance(names, str) else tuple(names)
+        unknown = [name for name in names if name not in STREAM_NAMES]
+        if unknown:
+            raise ValueError(f"unknown stream {unknown[0]!r}: choose one of {STREAM_NAMES}")
+        return replace(self, stale_after_s=tuple((n, seconds if n in names else s) for n, s in self.stale_after_s))
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.fps) and self.fps > 0):
@@ -149,11 +167,12 @@ class FrameAssembler:
         sample = self.streams[name].latest_at_or_before(time_s)
         stale_after = dict(self.config.stale_after_s)[name]
         if sample is None:
-            raise StreamDropout(f"no {name} sample at or before t={time_s:.3f} s: is the {name} stream connected?")
+            raise StreamDropout(f"no {name} sample at or before t={time_s:.3f} s: is the {name} stream connected?", stream=name)
         last = self.streams[name].last_time_s
         if time_s - last > stale_after:
             raise StreamDropout(
-                f"the {name} stream has been silent for {time_s - last:.2f} s (limit {stale_after:g} s): device dropped out"
+                f"the {name} stream has been silent for {time_s - last:.2f} s (limit {stale_after:g} s): device dropped out",
+                stream=name,
             )
         return sample
 

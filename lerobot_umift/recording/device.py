@@ -15,7 +15,9 @@ import time
 from dataclasses import dataclass, fields
 
 from lerobot_umift.recording.assembler import (
+    DEFAULT_PHONE_STALE_AFTER_S,
     DEFAULT_WRENCH_STALE_AFTER_S,
+    PHONE_STREAM_NAMES,
     AssemblerConfig,
     FrameAssembler,
     HandheldFrame,
@@ -76,6 +78,9 @@ class HandheldSourceSettings:
         wrench_stale_after_s: a frame whose newest finger-wrench sample is older than this stops the
             recording as a dropout (0.1 s: 36 samples at 360 Hz). Raise it with ``coinft_frame_timeout_s``
             on a loaded machine, where the reader may fall behind for longer without losing a sample.
+        phone_stale_after_s: a frame whose newest rgb, depth, pose or width sample is older than this stops
+            the recording as a phone dropout (0.5 s: 15 messages at 30 Hz). Raise it on a Wi-Fi link that
+            pauses longer, or a laptop too loaded to receive in time.
     """
 
     source: str = "replay"
@@ -94,6 +99,7 @@ class HandheldSourceSettings:
     width_calibration: str | None = None
     coinft_frame_timeout_s: float = DEFAULT_FRAME_TIMEOUT_S
     wrench_stale_after_s: float = DEFAULT_WRENCH_STALE_AFTER_S
+    phone_stale_after_s: float = DEFAULT_PHONE_STALE_AFTER_S
 
     def __post_init__(self) -> None:
         if self.source not in SOURCES:
@@ -116,6 +122,22 @@ class HandheldSourceSettings:
                 f"wrench_stale_after_s must be positive (seconds without a new finger wrench at a frame before the "
                 f"recording stops), got {self.wrench_stale_after_s}"
             )
+        if not (math.isfinite(self.phone_stale_after_s) and self.phone_stale_after_s > 0):
+            raise ValueError(
+                f"phone_stale_after_s must be positive (seconds without a new phone image, depth, pose or width at a "
+                f"frame before the recording stops), got {self.phone_stale_after_s}"
+            )
+
+
+def stale_limit_hint(stream: str | None) -> str:
+    """What raises a silent stream's limit, for a dropout message (empty where no limit applies)."""
+    if stream == "wrench":
+        flag = "wrench_stale_after_s (with coinft_frame_timeout_s)"
+    elif stream in PHONE_STREAM_NAMES:
+        flag = "phone_stale_after_s"
+    else:
+        return ""
+    return f"; if the link or the laptop only paused, raise the limit with --robot.{flag} and the same --teleop. flag"
 
 
 class HandheldDevice:
@@ -123,7 +145,8 @@ class HandheldDevice:
 
     def __init__(self, settings: HandheldSourceSettings) -> None:
         self.settings = settings
-        self.assembler = FrameAssembler(AssemblerConfig(fps=float(settings.fps)).with_stale_after("wrench", settings.wrench_stale_after_s))
+        config = AssemblerConfig(fps=float(settings.fps)).with_stale_after("wrench", settings.wrench_stale_after_s)
+        self.assembler = FrameAssembler(config.with_stale_after(PHONE_STREAM_NAMES, settings.phone_stale_after_s))
         self._source = None
         self._lock = threading.Lock()
         self.last_frame: HandheldFrame | None = None
@@ -199,7 +222,10 @@ class HandheldDevice:
                 self._source.catch_up(clock_s)
             except Exception as error:  # a sensor failure, reported as the dropout it is
                 raise StreamDropout(f"the {self.settings.source} source failed: {error}") from error
-            frame = self.assembler.assemble(clock_s)
+            try:
+                frame = self.assembler.assemble(clock_s)
+            except StreamDropout as dropout:
+                raise StreamDropout(f"{dropout}{stale_limit_hint(dropout.stream)}", stream=dropout.stream) from dropout
             self._warn_of_lost_samples(frame)
             frame.rgb, frame.depth_m = resize_rgbd(frame.rgb, frame.depth_m, self.settings.image_height, self.settings.image_width)
             self.last_frame = frame

@@ -13,7 +13,7 @@ from dataclasses import dataclass, fields
 from lerobot.robots.config import RobotConfig
 from lerobot.teleoperators.config import TeleoperatorConfig
 
-from lerobot_umift.recording.assembler import DEFAULT_WRENCH_STALE_AFTER_S
+from lerobot_umift.recording.assembler import DEFAULT_PHONE_STALE_AFTER_S, DEFAULT_WRENCH_STALE_AFTER_S
 from lerobot_umift.recording.device import HandheldSourceSettings
 from lerobot_umift.sensors.coinft.reader import DEFAULT_FRAME_TIMEOUT_S
 
@@ -38,6 +38,7 @@ class HandheldDeviceFields:
     width_calibration: str | None = None
     coinft_frame_timeout_s: float = DEFAULT_FRAME_TIMEOUT_S
     wrench_stale_after_s: float = DEFAULT_WRENCH_STALE_AFTER_S
+    phone_stale_after_s: float = DEFAULT_PHONE_STALE_AFTER_S
 
     def device_settings(self) -> HandheldSourceSettings:
         """The (validated) settings of the shared device connection."""

@@ -7,6 +7,7 @@ import time
 
 import pytest
 
+from lerobot_umift.recording.assembler import StreamDropout
 from lerobot_umift.recording.device import HandheldDevice, HandheldSourceSettings, PhoneClockError, check_phone_clock
 from lerobot_umift.recording.session import write_session
 from lerobot_umift.recording.synthetic import synthetic_session
@@ -64,3 +65,42 @@ def test_phone_clock_check_names_the_offset_flag():
     check_phone_clock("rgb", 100.0, 100.3, settings)  # latency, not an offset
     with pytest.raises(PhoneClockError, match=r"ahead of.*--robot.phone_clock_offset_s=-0.800 and --teleop.phone_clock_offset_s=-0.800"):
         check_phone_clock("pose", 101.0, 100.0, settings)
+
+
+@pytest.fixture(scope="module")
+def session_with_a_phone_gap(tmp_path_factory):
+    """Six seconds in which the phone sends no image from 1.0 to 1.8 s while the fingers stream on."""
+    session = synthetic_session(duration_s=6.0)
+    offset_s = session.rgb_times_s - session.wrench_times_s[0]
+    kept = (offset_s < 1.0) | (offset_s > 1.8)
+    session.rgb_times_s, session.rgb = session.rgb_times_s[kept], session.rgb[kept]
+    return write_session(tmp_path_factory.mktemp("phone_gap") / "session", session)
+
+
+def capture_in_the_gap(session_dir, **settings):
+    device = HandheldDevice(HandheldSourceSettings(session=str(session_dir), image_height=24, image_width=32, replay_speed=4.0, **settings))
+    device.connect()
+    try:
+        start_s = device.now()
+        while device.now() - start_s < 1.65:
+            time.sleep(0.01)
+        return device.capture()
+    finally:
+        device.disconnect()
+
+
+def test_a_silent_phone_stream_names_the_flag_that_raises_its_limit(session_with_a_phone_gap):
+    with pytest.raises(StreamDropout) as dropout:
+        capture_in_the_gap(session_with_a_phone_gap)
+    assert dropout.value.stream == "rgb"
+    message = str(dropout.value)
+    assert "the rgb stream has been silent for" in message and "(limit 0.5 s)" in message
+    assert "--robot.phone_stale_after_s" in message
+    # The same gap within a raised limit is a frame.
+    frame = capture_in_the_gap(session_with_a_phone_gap, phone_stale_after_s=1.0)
+    assert frame.rgb.shape == (24, 32, 3)
+
+
+def test_a_phone_stale_limit_must_be_positive(session_dir):
+    with pytest.raises(ValueError, match="phone_stale_after_s must be positive"):
+        HandheldSourceSettings(session=str(session_dir), phone_stale_after_s=0.0)

@@ -18,9 +18,10 @@ from lerobot_umift.recording.device import HandheldDevice, HandheldSourceSetting
 from lerobot_umift.sensors.aruco import CameraIntrinsics, WidthCalibration, render_tag_scene
 from lerobot_umift.sensors.coinft.emulator import EmulatedCoinFT
 
-# The emulator is a thread of this process: on a machine busy with other work it can go quiet for
-# longer than the real sensor's 0.4 s silence limit, and the reader can fall behind a frame's 0.1 s wrench
-# dropout limit (once in CI, at 0.12 s), so these tests allow more of both.
+# The emulator and the fake phone are threads of this process: on a machine busy with other work the
+# emulator can go quiet for longer than the real sensor's 0.4 s silence limit, the reader can fall behind a
+# frame's 0.1 s wrench dropout limit (once in CI, at 0.12 s), and the phone can go quiet for longer than its
+# streams' 0.5 s limit (once at load 5, for 1.15 s), so these tests allow more of each.
 LOADED_MACHINE_SILENCE_S = 3.0
 SHARED_ONNX = Path(__file__).resolve().parents[4] / "shared" / "data" / "coinft" / "NFT4_MLP_5L_norm_L2.onnx"
 INTRINSICS = CameraIntrinsics.from_fov(320, 240)
@@ -90,7 +91,7 @@ def test_live_source_records_frames_from_the_coinft_and_the_phone(tmp_path):
         settings = HandheldSourceSettings(
             source="live", coinft_port=coinft.port, left_calibration=str(SHARED_ONNX), right_calibration=str(SHARED_ONNX),
             phone_port=port, width_calibration=str(calibration), coinft_frame_timeout_s=LOADED_MACHINE_SILENCE_S,
-            wrench_stale_after_s=LOADED_MACHINE_SILENCE_S,
+            wrench_stale_after_s=LOADED_MACHINE_SILENCE_S, phone_stale_after_s=LOADED_MACHINE_SILENCE_S,
         )
         phone = Phone(port)
         phone.start()
@@ -115,10 +116,10 @@ def test_live_source_records_frames_from_the_coinft_and_the_phone(tmp_path):
         assert np.all(np.isfinite(frame.state))
         # The pose is that of one phone message, and the width (read from the tags of an rgb message, a
         # stream of its own) that of one, both stamped at or before the frame and within the assembler's
-        # 0.5 s limits (how recent depends on the scheduling of the phone's thread).
+        # limits (how recent depends on the scheduling of the phone's thread).
         (message,) = np.flatnonzero(np.abs(sent[:, 2] - frame.state[0]) < 1e-6)  # camera_T_tcp has no x offset
-        assert frame.time_s - 0.5 < sent[message, 0] <= frame.time_s
-        recent = sent[(sent[:, 0] <= frame.time_s) & (sent[:, 0] > frame.time_s - 0.5)]
+        assert frame.time_s - LOADED_MACHINE_SILENCE_S < sent[message, 0] <= frame.time_s
+        recent = sent[(sent[:, 0] <= frame.time_s) & (sent[:, 0] > frame.time_s - LOADED_MACHINE_SILENCE_S)]
         assert np.min(np.abs(recent[:, 1] - frame.state[9])) < 2e-3
         valid = ~np.isnan(frame.wrench_block[:, 0])
         counts.append(valid.sum())
@@ -182,6 +183,7 @@ def test_lerobot_record_with_the_live_source(tmp_path, hf_home):
         "source": "live", "phone_port": port, "left_calibration": SHARED_ONNX, "right_calibration": SHARED_ONNX,
         "width_calibration": calibration, "image_height": 48, "image_width": 64,
         "coinft_frame_timeout_s": LOADED_MACHINE_SILENCE_S, "wrench_stale_after_s": LOADED_MACHINE_SILENCE_S,
+        "phone_stale_after_s": LOADED_MACHINE_SILENCE_S,
     }
     with EmulatedCoinFT() as coinft:
         device_flags["coinft_port"] = coinft.port
