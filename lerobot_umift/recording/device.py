@@ -25,6 +25,7 @@ from lerobot_umift.recording.assembler import (
     resize_rgbd,
 )
 from lerobot_umift.sensors.coinft.reader import DEFAULT_FRAME_TIMEOUT_S
+from lerobot_umift.sensors.iphone.clock import PhoneClockError, check_phone_clock_skew
 
 logger = logging.getLogger(__name__)
 
@@ -33,27 +34,12 @@ SOURCES = ("replay", "live")
 PHONE_STREAMS = ("rgb", "depth", "pose")
 """The streams stamped by the phone's clock (``phone_clock_offset_s`` moves them onto the laptop's)."""
 
-PHONE_CLOCK_TOLERANCE_S = 0.5
-"""A first phone sample stamped further than this from the laptop clock at its arrival is a clock offset,
-not latency (the live stream's own delay is tens of milliseconds)."""
-
-
-class PhoneClockError(RuntimeError):
-    """The phone's stamps are far from the laptop clock: ``phone_clock_offset_s`` is wrong."""
-
-
 def check_phone_clock(stream: str, stamp_s: float, arrival_s: float, settings: HandheldSourceSettings) -> None:
-    """Raise :class:`PhoneClockError` if a phone sample's (offset-corrected) stamp is far from its arrival time."""
-    skew_s = arrival_s - stamp_s
-    if abs(skew_s) <= PHONE_CLOCK_TOLERANCE_S:
-        return
-    needed = settings.phone_clock_offset_s + skew_s
-    where = "behind" if skew_s > 0 else "ahead of"
-    raise PhoneClockError(
-        f"the phone's first {stream} sample is stamped {abs(skew_s):.2f} s {where} the laptop clock at its arrival "
-        f"(with phone_clock_offset_s={settings.phone_clock_offset_s:g}): the phone clock is not synchronised, this is not "
-        f"a dropout. Synchronise both clocks (NTP), or pass --robot.phone_clock_offset_s={needed:.3f} and "
-        f"--teleop.phone_clock_offset_s={needed:.3f} (laptop time minus phone time)"
+    """Raise :class:`PhoneClockError` if a phone sample's (offset-corrected) stamp is far from its arrival time,
+    naming the offset flag of both sides of lerobot-record."""
+    check_phone_clock_skew(
+        stream, stamp_s, arrival_s, settings.phone_clock_offset_s,
+        ("--robot.phone_clock_offset_s", "--teleop.phone_clock_offset_s"),
     )
 
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from lerobot.robots.config import RobotConfig
 
 from lerobot_umift.control.safety import SafetyConfig
+from lerobot_umift.recording.assembler import DEFAULT_PHONE_STALE_AFTER_S
 from lerobot_umift.hardware.wsg50_client import WSG50Config
 
 BACKENDS = ("sim", "real")
@@ -38,6 +39,10 @@ class UmiFtConfig(RobotConfig):
             that means the WSG jaws close along the flange ``y`` axis. A wrong rotation, or swapped
             left/right sensors, turns every contact 90 or 180 degrees and nothing checks it.
             The phone streams to the receiver at phone_host:phone_port.
+        phone_clock_offset_s: ``backend=real``: laptop time minus phone time (0 when the phone is
+            NTP-synchronised); a phone more than 0.5 s off is refused at connect, naming the value that fits.
+        phone_stale_after_s: ``backend=real``: an observation whose newest phone RGB or depth frame is
+            older than this stops the run (0.5 s; raising it lets the policy act on older images).
         grasp_axis_limit_n, other_force_limit_n: CoinFT safety thresholds (SPEC 4; the sim task's
             own limits apply when left at 0, and SPEC 4's 25 N / 20 N on the real arm).
         gripper_force_limit_n: ``backend=real``: the WSG50's force limit (N), set at connect. Closing
@@ -73,6 +78,8 @@ class UmiFtConfig(RobotConfig):
     phone_host: str = "127.0.0.1"
     phone_port: int = 5555
     phone_token: str = ""
+    phone_clock_offset_s: float = 0.0
+    phone_stale_after_s: float = DEFAULT_PHONE_STALE_AFTER_S
     grasp_axis_limit_n: float = 0.0
     other_force_limit_n: float = 0.0
     pad_to_sensor_m: float = 0.0
@@ -96,6 +103,13 @@ class UmiFtConfig(RobotConfig):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"umi_ft {name} must be 0 (the default limit) or a positive number of newtons, got {value}")
+        if not math.isfinite(self.phone_clock_offset_s):
+            raise ValueError(f"umi_ft --robot.phone_clock_offset_s must be finite seconds, got {self.phone_clock_offset_s}")
+        if not (math.isfinite(self.phone_stale_after_s) and self.phone_stale_after_s > 0):
+            raise ValueError(
+                f"umi_ft --robot.phone_stale_after_s must be positive seconds (how old a phone frame may be), "
+                f"got {self.phone_stale_after_s}"
+            )
         if not math.isfinite(self.pad_to_sensor_m) or not 0.0 <= self.pad_to_sensor_m < 0.05:
             raise ValueError(f"umi_ft pad_to_sensor_m must be in [0, 0.05) m (sensor behind its pad), got {self.pad_to_sensor_m}")
         if self.pad_to_sensor_m and self.backend != "real":

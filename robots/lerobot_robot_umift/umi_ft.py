@@ -109,6 +109,22 @@ class UmiFt(Robot):
             gripper_force_limit_n=self.config.gripper_force_limit_n,
         )
 
+    def phone_camera(self):
+        """The wrist camera of ``backend=real`` (not yet listening): the phone receiver at the configured
+        address, clock offset and stale limit."""
+        from lerobot_umift.deploy.phone_camera import PhoneWristCamera
+        from lerobot_umift.sensors.iphone import PhoneReceiverConfig
+
+        receiver_config = PhoneReceiverConfig(
+            host=self.config.phone_host,
+            port=self.config.phone_port,
+            token=self.config.phone_token or None,
+            phone_clock_offset_s=self.config.phone_clock_offset_s,
+        )
+        return PhoneWristCamera(
+            receiver_config, self.config.image_height, self.config.image_width, stale_after_s=self.config.phone_stale_after_s
+        )
+
     def real_loop_config(self):
         """The compliance loop's config on the real arm: SPEC 4 defaults, the fingers' sensor offset, the
         force limits, and the admittance's speed limits no faster than the arm's step limits."""
@@ -159,14 +175,7 @@ class UmiFt(Robot):
             )
         )
         backend = RealUmiFtBackend(backend_config, CoinFTWrenchSource(reader))
-        from lerobot_umift.deploy.phone_camera import PhoneWristCamera
-        from lerobot_umift.sensors.iphone import PhoneReceiverConfig
-
-        camera = PhoneWristCamera(
-            PhoneReceiverConfig(host=self.config.phone_host, port=self.config.phone_port, token=self.config.phone_token or None),
-            self.config.image_height,
-            self.config.image_width,
-        )
+        camera = self.phone_camera()
         camera.start()
         self._phone = camera
         try:

@@ -130,3 +130,13 @@ def test_umi_ft_passes_its_workspace_box_and_gripper_force_limit_to_the_arm():
         == 20.0
         < default.real_loop_config().safety.grasp_axis_limit_n
     )
+
+
+def test_umi_ft_gives_the_phone_camera_its_clock_offset_and_stale_limit():
+    config = UmiFtConfig(
+        backend="real", ur_host="10.0.0.2", tcp_offset=list(TCP), phone_port=0, phone_clock_offset_s=1.5, phone_stale_after_s=0.8
+    )
+    camera = UmiFt(config).phone_camera()
+    assert camera.receiver.config.phone_clock_offset_s == 1.5 and camera.stale_after_s == 0.8
+    with pytest.raises(ValueError, match="phone_stale_after_s must be positive"):
+        UmiFtConfig(backend="real", ur_host="10.0.0.2", phone_stale_after_s=0.0)
