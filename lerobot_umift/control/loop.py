@@ -134,8 +134,15 @@ class ComplianceLoop:
         return np.asarray(times), np.asarray(values)
 
     def start(self) -> None:
-        """Begin at the robot's current pose, holding it stiffly until the first targets arrive."""
+        """Begin at the robot's current pose, holding it stiffly until the first targets arrive.
+
+        The wrench history and the grasp schedule start afresh. A safety stop stays latched until
+        :meth:`clear_stop`: restarting does not re-arm a stopped loop.
+        """
         state = self.backend.read_state()
+        self._history.clear()
+        self._tick_index = 0
+        self._grasp_target_over_limit = False
         self.admittance.reset(state.world_T_tcp)
         stiff = np.diag([STIFF_TRANSLATION_N_PER_M] * 3 + [STIFF_ROTATION_NM_PER_RAD] * 3)
         self.targets = ControlTargets(state.world_T_tcp.copy(), state.world_T_tcp.copy(), stiff, state.gripper_width_m, 0.0)

@@ -11,18 +11,15 @@ the caller at its next call: never silent.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import threading
 
-import numpy as np
 
 from lerobot_umift.background import BackgroundLoop
 from lerobot_umift.control.loop import ComplianceLoop, TickReport
 from lerobot_umift.control.rate import RateLimiter
 from lerobot_umift.control.safety import SafetyThresholdExceeded
-from lerobot_umift.control.targets import ControlTargets
-from lerobot_umift.geometry import exp_so3, log_so3
+from lerobot_umift.control.targets import ControlTargets, blend_targets
 
 logger = logging.getLogger(__name__)
 
@@ -47,13 +44,18 @@ class ControlRunner:
         # rendering the same physics data) takes it to see a consistent snapshot.
         self.tick_lock = threading.RLock()
         self._pending: tuple[ControlTargets, int] | None = None
-        self._ramp: tuple[np.ndarray, ControlTargets, int, int] | None = None
+        self._ramp: tuple[ControlTargets, ControlTargets, int, int] | None = None
         self._latest: TickReport | None = None
         self._thread_loop = BackgroundLoop(self._run, name="umift-control-500hz")
         self.error: BaseException | None = None
 
     def start(self) -> None:
-        """Start the loop at the robot's current pose (and the thread, in ``thread`` mode)."""
+        """Start the loop at the robot's current pose (and the thread, in ``thread`` mode).
+
+        Targets submitted before, and a ramp under way, are dropped: the loop holds the current pose
+        until the next :meth:`submit`. A safety stop stays latched (see :meth:`clear_stop`).
+        """
+        self._forget_targets()
         self.loop.start()
         self.error = None
         if self.mode == "thread":
@@ -62,14 +64,28 @@ class ControlRunner:
     def submit(self, targets: ControlTargets, ramp_s: float = 0.0) -> None:
         """New targets from the next tick on; raises if the loop has stopped on a safety event or error.
 
-        With ``ramp_s`` the virtual target moves from the current one to the new one along the
-        geodesic over that time (typically one policy period) instead of jumping, so a policy step
-        never asks the spring for a step change.
+        With ``ramp_s`` the targets move from the current ones to the new ones over that time
+        (typically one policy period) instead of jumping, the reference, stiffness and spring force
+        as one pair (:func:`~lerobot_umift.control.targets.blend_targets`), so a policy step never
+        asks the spring for a step change.
         """
         self.raise_if_stopped()
         ticks = max(1, round(ramp_s / self.loop.config.admittance.dt_s)) if ramp_s > 0 else 1
         with self._lock:
             self._pending = (targets, ticks)
+
+    def clear_stop(self) -> None:
+        """Re-arm after a safety stop or a loop error: hold the current pose until the next :meth:`submit`."""
+        with self.tick_lock:
+            self._forget_targets()
+            self.loop.clear_stop()
+            self.error = None
+
+    def _forget_targets(self) -> None:
+        with self._lock:
+            self._pending = None
+            self._ramp = None
+            self._latest = None
 
     def latest(self) -> TickReport | None:
         """The most recent tick's report."""
@@ -89,7 +105,7 @@ class ControlRunner:
             pending, self._pending = self._pending, None
         if pending is not None:
             targets, ticks = pending
-            start = self.loop.targets.world_T_virtual.copy() if self.loop.targets is not None else targets.world_T_virtual
+            start = self.loop.targets if self.loop.targets is not None else targets
             self._ramp = (start, targets, ticks, 0) if ticks > 1 else None
             if ticks <= 1:
                 self.loop.set_targets(targets)
@@ -99,11 +115,7 @@ class ControlRunner:
             if done % self.ramp_update_ticks and done < ticks:
                 self._ramp = (start, targets, ticks, done)
                 return
-            alpha = done / ticks
-            virtual = np.eye(4)
-            virtual[:3, 3] = start[:3, 3] + alpha * (targets.world_T_virtual[:3, 3] - start[:3, 3])
-            virtual[:3, :3] = start[:3, :3] @ exp_so3(alpha * log_so3(start[:3, :3].T @ targets.world_T_virtual[:3, :3]))
-            self.loop.set_targets(dataclasses.replace(targets, world_T_virtual=virtual))
+            self.loop.set_targets(targets if done >= ticks else blend_targets(start, targets, done / ticks))
             self._ramp = (start, targets, ticks, done) if done < ticks else None
 
     def _tick(self) -> TickReport:

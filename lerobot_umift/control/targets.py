@@ -15,7 +15,7 @@ import numpy as np
 
 from lerobot_umift.control.stiffness import StiffnessConfig, rotate_stiffness, stiffness_matrix_tool
 from lerobot_umift.features import ACP_ACTION_DIM, ACP_ACTION_SLICES, POSITION_ACTION_DIM
-from lerobot_umift.geometry import pose9_to_matrix
+from lerobot_umift.geometry import exp_so3, log_so3, pose9_to_matrix
 
 
 class InvalidActionError(ValueError):
@@ -109,3 +109,48 @@ def position_action_to_targets(action, stiffness_config: StiffnessConfig | None 
     if width < 0:
         raise InvalidActionError(f"gripper width {width} m is negative; widths are in metres, 0 = closed")
     return ControlTargets(world_T_reference, world_T_reference.copy(), stiffness, width, 0.0)
+
+
+def _blend_pose(start: np.ndarray, end: np.ndarray, alpha: float) -> np.ndarray:
+    """The pose ``alpha`` of the way from ``start`` to ``end``: translation linear, rotation along the geodesic."""
+    pose = np.eye(4)
+    pose[:3, 3] = start[:3, 3] + alpha * (end[:3, 3] - start[:3, 3])
+    pose[:3, :3] = start[:3, :3] @ exp_so3(alpha * log_so3(start[:3, :3].T @ end[:3, :3]))
+    return pose
+
+
+def spring_preload_n(targets: ControlTargets) -> np.ndarray:
+    """The force (world axes, N) the spring asks for at the reference: ``K_trans (p_virtual - p_reference)``.
+
+    This is what an ACP action encodes (SPEC 5: the virtual target sits ``f / k`` past the reference).
+    """
+    offset = targets.world_T_virtual[:3, 3] - targets.world_T_reference[:3, 3]
+    return targets.stiffness_world[:3, :3] @ offset
+
+
+def blend_targets(start: ControlTargets, end: ControlTargets, alpha: float) -> ControlTargets:
+    """Targets ``alpha`` in [0, 1] of the way from ``start`` to ``end``, moving the spring as one pair.
+
+    The reference pose follows the geodesic, the stiffness matrix and the spring preload
+    (:func:`spring_preload_n`) move linearly, and the virtual position is rebuilt from them:
+    ``p_virtual = p_reference + K_trans^-1 f``. So the force asked at the reference passes
+    from the old action's to the new one's monotonically, whatever the two stiffnesses; moving
+    the virtual target alone under the new stiffness would scale the old force by ``k_new / k_old``
+    at the ramp's start. The virtual rotation follows its geodesic. Width and grasp force are the
+    end's (the grasp loop has its own rate limits).
+    """
+    if not 0.0 <= alpha <= 1.0:
+        raise ValueError(f"blend_targets: alpha must be in [0, 1], got {alpha}")
+    reference = _blend_pose(start.world_T_reference, end.world_T_reference, alpha)
+    stiffness = (1.0 - alpha) * start.stiffness_world + alpha * end.stiffness_world
+    preload = (1.0 - alpha) * spring_preload_n(start) + alpha * spring_preload_n(end)
+    virtual = _blend_pose(start.world_T_virtual, end.world_T_virtual, alpha)
+    virtual[:3, 3] = reference[:3, 3] + np.linalg.solve(stiffness[:3, :3], preload)
+    return ControlTargets(
+        world_T_reference=reference,
+        world_T_virtual=virtual,
+        stiffness_world=stiffness,
+        gripper_width_m=end.gripper_width_m,
+        grasp_force_n=end.grasp_force_n,
+        stiffness_clamped=end.stiffness_clamped,
+    )

@@ -19,6 +19,7 @@ import numpy as np
 from lerobot_umift.backends.interface import RobotBackend
 from lerobot_umift.control.loop import ComplianceLoop, ComplianceLoopConfig
 from lerobot_umift.control.runner import ControlRunner
+from lerobot_umift.control.stiffness import K_MAX_N_PER_M
 from lerobot_umift.control.targets import ControlTargets, InvalidActionError, action_to_targets, position_action_to_targets
 from lerobot_umift.features import ACP_ACTION_DIM, POSITION_ACTION_DIM, STATE_DIM
 from lerobot_umift.geometry import matrix_to_pose9
@@ -61,7 +62,7 @@ class CompliantArmConfig:
     Args:
         action_mode: ``acp`` (21-D, compliant) or ``position`` (10-D, stiff; the DP baseline).
         fps: policy rate; each action is ramped in over one period.
-        workspace: the box targets are clipped to.
+        workspace: the box the reference pose is clipped to (the virtual target moves with it).
         clamp_stiffness: clip out-of-range stiffness (counted) instead of refusing the action.
     """
 
@@ -141,18 +142,23 @@ class CompliantArm:
         return position_action_to_targets(action)
 
     def _clip_to_workspace(self, targets: ControlTargets) -> ControlTargets:
-        clipped_any = False
-        poses = {}
-        for name in ("world_T_reference", "world_T_virtual"):
-            pose = getattr(targets, name).copy()
-            pose[:3, 3], clipped = self.config.workspace.clip(pose[:3, 3])
-            clipped_any |= clipped
-            poses[name] = pose
-        if clipped_any:
-            self.clipped_targets += 1
-            logger.warning("umi_ft: target outside the workspace box %s..%s, clipped", self.config.workspace.min_m, self.config.workspace.max_m)
-            return dataclasses.replace(targets, **poses)
-        return targets
+        """The reference clipped into the workspace box, the virtual target moved with it.
+
+        The reference-to-virtual offset is the force the action asks for (``f / k``, SPEC 5) and the
+        stiffness is built around its direction, so the pair moves as one: clipping the virtual target
+        on its own would shorten the offset and turn it into the stiff axes (a press would push
+        sideways). A virtual target past the box (a press into a surface at the box's edge) therefore
+        stays past it; the real UR5e clips each commanded TCP pose to the box again before servoL.
+        """
+        reference = targets.world_T_reference.copy()
+        reference[:3, 3], clipped = self.config.workspace.clip(reference[:3, 3])
+        if not clipped:
+            return targets
+        self.clipped_targets += 1
+        logger.warning("umi_ft: target outside the workspace box %s..%s, clipped", self.config.workspace.min_m, self.config.workspace.max_m)
+        virtual = targets.world_T_virtual.copy()
+        virtual[:3, 3] += reference[:3, 3] - targets.world_T_reference[:3, 3]
+        return dataclasses.replace(targets, world_T_reference=reference, world_T_virtual=virtual)
 
     def act(self, action) -> np.ndarray:
         """Execute one policy action; returns what is executed (the last safe action if this one is refused).
@@ -172,12 +178,23 @@ class CompliantArm:
             self.runner.raise_if_stopped()
             if self.runner.mode == "lockstep":
                 self.runner.advance(1.0 / self.config.fps)
-            return self.last_safe_action if self.last_safe_action is not None else values
+            return self.last_safe_action if self.last_safe_action is not None else self.hold_action()
         self.runner.submit(targets, ramp_s=1.0 / self.config.fps)
         self.last_safe_action = values
         if self.runner.mode == "lockstep":
             self.runner.advance(1.0 / self.config.fps)
         return values
+
+    def hold_action(self) -> np.ndarray:
+        """The action the arm executes before any safe one: hold the pose the loop started at, stiff,
+        the fingers where they are, no squeeze (what act() reports when the first action is refused)."""
+        targets = self.loop.targets
+        if targets is None:
+            raise RuntimeError("CompliantArm.hold_action() before connect()")
+        pose = matrix_to_pose9(targets.world_T_reference)
+        if self.config.action_mode == "position":
+            return np.concatenate([pose, [targets.gripper_width_m]])
+        return np.concatenate([pose, pose, [K_MAX_N_PER_M, targets.gripper_width_m, 0.0]])
 
     # ---- observations ----
     def wrench_window(self) -> np.ndarray:

@@ -3,9 +3,10 @@
 Each :meth:`UmiftEnv.step` turns the action into controller targets
 (:func:`lerobot_umift.control.targets.action_to_targets`), then runs the same 500 Hz
 :class:`~lerobot_umift.control.loop.ComplianceLoop` (admittance + 30 Hz grasp force + safety) that
-drives the real arm, for ``500 / fps`` ticks on the MuJoCo backend. The virtual target moves
-linearly from the previous action's to the new one over the step (the deployed robot
-schedules its targets in time the same way) so a 10 Hz policy does not ring the stiff axes.
+drives the real arm, for ``500 / fps`` ticks on the MuJoCo backend. The targets move from the
+previous action's to the new one over the step, the reference, stiffness and spring force as one
+pair (the deployed robot schedules its targets in time the same way), so a 10 Hz policy neither
+rings the stiff axes nor scales the force it holds when its stiffness changes.
 
 Observations are what recorded datasets hold (SPEC 8, ``lerobot_umift.features``):
 ``pixels["rgb"]`` uint8 (H, W, 3) from the wrist camera; ``depth`` float32 (H, W, 1) in
@@ -93,7 +94,8 @@ class UmiftEnv(gym.Env):
         cameras: False skips rendering the observation images (zeros), for physics-only use.
         sensor_noise: CoinFT-like noise and latency on the finger wrenches (SPEC 2).
         wrench_rate_hz: finger wrench sampling rate (CoinFT 360 Hz; the window stride assumes it).
-        interpolate_targets: move the virtual target over the step instead of jumping.
+        interpolate_targets: ramp the targets in over the step (the reference, stiffness and spring force
+            as one pair, see :func:`~lerobot_umift.control.targets.blend_targets`) instead of jumping.
         loop_config: compliance loop settings (default: SPEC 4 with :data:`SIM_ADMITTANCE`; the task's safety thresholds
             replace ``loop_config.safety`` unless ``keep_loop_safety``).
         scene: surroundings (:mod:`lerobot_umift.sim.scenes_wild`): ``lab`` (default), ``wild_00`` .. ``wild_14``

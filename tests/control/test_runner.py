@@ -1,4 +1,5 @@
-"""ControlRunner in lockstep: an error inside a tick holds the arm and is raised again on the next call."""
+"""ControlRunner in lockstep: an error inside a tick holds the arm and is raised again on the next call; a ramp
+between policy steps moves the reference, stiffness and spring force as one pair."""
 
 from __future__ import annotations
 
@@ -8,9 +9,10 @@ import numpy as np
 import pytest
 
 from lerobot_umift.control.loop import ComplianceLoop
+from lerobot_umift.control.plant import SpringWall
 from lerobot_umift.control.point_mass_backend import PointMassBackend
 from lerobot_umift.control.runner import ControlRunner
-from lerobot_umift.control.targets import action_to_targets
+from lerobot_umift.control.targets import action_to_targets, blend_targets, spring_preload_n
 from lerobot_umift.geometry import make_transform, matrix_to_pose9
 
 
@@ -65,3 +67,71 @@ def test_a_grasp_force_target_over_the_safety_limit_is_said_once(caplog):
     warnings = [r.getMessage() for r in caplog.records if "grasp-axis safety limit" in r.getMessage()]
     assert len(warnings) == 2  # 30 N (then 31 N is the same stretch), and 26 N after 12 N
     assert warnings[0].startswith("grasp-force target 30.0 N is at or above the 25 N grasp-axis safety limit")
+
+
+WALL_X_M = 0.05
+
+
+def _press(k: float, offset_m: float):
+    """An ACP action pressing the wall at x = 5 cm along +x with k * offset newtons."""
+    reference = make_transform(translation=[WALL_X_M, 0.0, 0.3])
+    virtual = make_transform(translation=[WALL_X_M + offset_m, 0.0, 0.3])
+    return action_to_targets(np.concatenate([matrix_to_pose9(reference), matrix_to_pose9(virtual), [k, 0.05, 0.0]]))
+
+
+@pytest.mark.parametrize(
+    ("k", "offset_m", "asked_n"),
+    [(400.0, 0.02, 8.0), (3000.0, 0.0, 0.0)],
+    ids=["stiffer-same-force", "release-to-stiff"],
+)
+def test_a_ramped_step_never_pushes_harder_than_either_action_asks(k, offset_m, asked_n):
+    """Holding 8 N on a wall at 200 N/m x 40 mm, one 10 Hz policy step to another (k, offset): moving the
+    virtual target alone under the new stiffness pushed k_new / k_old times the old force (20 and 24.5 N,
+    past the 20 N safety stop)."""
+    wall = SpringWall(normal=(-1.0, 0.0, 0.0), surface_point_m=(WALL_X_M, 0.0, 0.0), stiffness_n_per_m=10_000.0)
+    backend = PointMassBackend(wall, make_transform(translation=[WALL_X_M - 0.001, 0.0, 0.3]))
+    runner = ControlRunner(ComplianceLoop(backend), "lockstep")
+    runner.start()
+    runner.submit(_press(200.0, 0.04), ramp_s=0.1)
+    for _ in range(20):
+        runner.advance(0.1)
+    held_n = -backend.plant.wrench_world()[0]
+    assert held_n == pytest.approx(8.0, abs=0.5)
+    runner.submit(_press(k, offset_m), ramp_s=0.1)
+    forces = []
+    for _ in range(50):  # the ramp's 0.1 s, tick by tick
+        runner.advance(0.002)
+        forces.append(-backend.plant.wrench_world()[0])
+    for _ in range(10):
+        runner.advance(0.1)
+    assert max(forces) <= max(held_n, asked_n) + 0.5
+    assert -backend.plant.wrench_world()[0] == pytest.approx(asked_n, abs=0.5)
+
+
+def test_blended_targets_pass_the_spring_force_linearly_and_end_on_the_new_action():
+    start, end = _press(200.0, 0.04), _press(3000.0, 0.0)
+    halfway = blend_targets(start, end, 0.5)
+    np.testing.assert_allclose(spring_preload_n(halfway), 0.5 * (spring_preload_n(start) + spring_preload_n(end)), atol=1e-9)
+    np.testing.assert_allclose(halfway.stiffness_world, 0.5 * (start.stiffness_world + end.stiffness_world))
+    for alpha, expected in ((0.0, start), (1.0, end)):
+        blended = blend_targets(start, end, alpha)
+        np.testing.assert_allclose(blended.world_T_virtual, expected.world_T_virtual, atol=1e-12)
+        np.testing.assert_allclose(blended.world_T_reference, expected.world_T_reference, atol=1e-12)
+    with pytest.raises(ValueError, match="alpha must be in"):
+        blend_targets(start, end, 1.5)
+
+
+def test_a_restarted_runner_holds_where_it_is_instead_of_finishing_the_old_ramp():
+    backend = PointMassBackend(None, make_transform(translation=[0.0, 0.0, 0.0]))
+    runner = ControlRunner(ComplianceLoop(backend), "lockstep")
+    runner.start()
+    runner.submit(_targets(0.05), ramp_s=0.1)
+    runner.advance(0.02)  # a fifth of the ramp
+    runner.stop()
+    runner.submit(_targets(0.04))  # submitted while stopped, never executed
+    runner.start()
+    start_x = backend.plant.world_T_body[0, 3]
+    assert 0.0 < start_x < 0.05
+    runner.advance(1.0)
+    assert backend.plant.world_T_body[0, 3] == pytest.approx(start_x, abs=1e-3)
+    assert len(runner.loop.wrench_history()[0]) == 500  # one sample a tick since the restart, none from before

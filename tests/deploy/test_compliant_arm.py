@@ -65,12 +65,46 @@ def test_bad_actions_are_refused_and_the_last_safe_target_held():
     assert backend.plant.world_T_body[0, 3] == pytest.approx(0.31, abs=1e-3)
 
 
+@pytest.mark.parametrize("action_mode", ["acp", "position"])
+def test_a_refused_first_action_reports_the_hold_it_executed(action_mode):
+    """What act() returns is what LeRobot records as executed: before any safe action, the start pose held."""
+    arm, backend = make_arm(start=(0.3, 0.0, 0.3), action_mode=action_mode)
+    executed = arm.act(np.full(arm.config.action_dim, np.nan))
+    assert arm.rejected_actions == 1 and np.all(np.isfinite(executed))
+    np.testing.assert_allclose(executed[:3], [0.3, 0.0, 0.3])  # pose9 starts with the position
+    assert executed[-1 if action_mode == "position" else -2] == pytest.approx(backend.gripper_width_m)
+    executed_targets = arm._targets(executed)  # a valid action, holding where the arm is
+    np.testing.assert_allclose(executed_targets.world_T_reference, backend.plant.world_T_body, atol=1e-6)
+
+
 def test_targets_outside_the_workspace_are_clipped():
     arm, backend = make_arm(workspace=WorkspaceBox(min_m=(0.0, -0.5, 0.1), max_m=(0.5, 0.5, 0.8)))
     for _ in range(20):
         arm.act(acp([0.9, 0.0, 0.3], [0.9, 0.0, 0.3], k=3000.0))
     assert arm.clipped_targets == 20
     assert backend.plant.world_T_body[0, 3] == pytest.approx(0.5, abs=2e-3)
+
+
+def test_a_press_at_the_box_floor_keeps_the_force_it_asks_for():
+    """A press 1 cm into a table at z = 3 cm ends 1 cm under the default box floor (z = 0): the virtual
+    target is where the spring pulls to, not where the TCP goes, so the force stays k x offset."""
+    wall = SpringWall(normal=(0.0, 0.0, 1.0), surface_point_m=(0.0, 0.0, 0.03), stiffness_n_per_m=10_000.0)
+    arm, backend = make_arm(wall, start=(0.5, 0.0, 0.031))
+    for _ in range(30):
+        arm.act(acp([0.5, 0.0, 0.03], [0.5, 0.0, -0.01], k=200.0))
+    assert arm.clipped_targets == 0
+    assert backend.plant.wrench_world()[2] == pytest.approx(200.0 * 0.04, rel=0.05)
+
+
+def test_a_clipped_reference_carries_its_virtual_target_and_stiffness_with_it():
+    arm, _ = make_arm(workspace=WorkspaceBox(min_m=(0.0, -0.5, 0.1), max_m=(0.5, 0.5, 0.8)))
+    targets = arm._targets(acp([0.6, 0.0, 0.05], [0.62, 0.0, 0.01], k=200.0))
+    clipped = arm._clip_to_workspace(targets)
+    np.testing.assert_allclose(clipped.world_T_reference[:3, 3], [0.5, 0.0, 0.1])
+    offset = clipped.world_T_virtual[:3, 3] - clipped.world_T_reference[:3, 3]
+    np.testing.assert_allclose(offset, [0.02, 0.0, -0.04], atol=1e-12)  # the force asked, unchanged
+    np.testing.assert_allclose(clipped.stiffness_world, targets.stiffness_world)  # built around that offset
+    assert arm.clipped_targets == 1
 
 
 def test_a_threshold_crossing_stops_within_one_tick_and_is_raised():
