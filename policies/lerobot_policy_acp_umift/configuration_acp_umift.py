@@ -9,6 +9,7 @@ from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 from lerobot.optim import AdamWConfig, DiffuserSchedulerConfig
 
 from lerobot_umift import features as F
+from lerobot_umift.config_refusals import logs_refusals
 from lerobot_umift.control.stiffness import K_MAX_N_PER_M, K_MIN_N_PER_M
 
 from .ema import EmaSchedule
@@ -38,6 +39,7 @@ PRETRAINED_BACKBONE_LR = 3e-5
 
 
 @PreTrainedConfig.register_subclass("acp_umift")
+@logs_refusals
 @dataclass
 class AcpUmiftConfig(PreTrainedConfig):
     """Configuration of ``AcpUmiftPolicy``; defaults are the paper-size network (SPEC 6).

@@ -7,15 +7,17 @@ from dataclasses import dataclass, field
 
 from lerobot.robots.config import RobotConfig
 
+from lerobot_umift.config_refusals import logs_refusals
 from lerobot_umift.control.safety import SafetyConfig
-from lerobot_umift.recording.assembler import DEFAULT_PHONE_STALE_AFTER_S
 from lerobot_umift.hardware.wsg50_client import WSG50Config
+from lerobot_umift.recording.assembler import DEFAULT_PHONE_STALE_AFTER_S
 
 BACKENDS = ("sim", "real")
 CONTROL_MODES = ("lockstep", "thread")
 
 
 @RobotConfig.register_subclass("umi_ft")
+@logs_refusals
 @dataclass(kw_only=True)
 class UmiFtConfig(RobotConfig):
     """The compliance-controlled arm a trained policy runs on.

@@ -13,6 +13,7 @@ from dataclasses import dataclass, fields
 from lerobot.robots.config import RobotConfig
 from lerobot.teleoperators.config import TeleoperatorConfig
 
+from lerobot_umift.config_refusals import logs_refusals
 from lerobot_umift.recording.assembler import DEFAULT_PHONE_STALE_AFTER_S, DEFAULT_WRENCH_STALE_AFTER_S
 from lerobot_umift.recording.device import HandheldSourceSettings
 from lerobot_umift.sensors.coinft.reader import DEFAULT_FRAME_TIMEOUT_S
@@ -47,6 +48,7 @@ class HandheldDeviceFields:
 
 
 @RobotConfig.register_subclass("umi_ft_handheld")
+@logs_refusals
 @dataclass(kw_only=True)
 class UmiFtHandheldConfig(RobotConfig, HandheldDeviceFields):
     """The handheld device seen as a robot: its observations are what a dataset frame records."""
@@ -57,6 +59,7 @@ class UmiFtHandheldConfig(RobotConfig, HandheldDeviceFields):
 
 
 @TeleoperatorConfig.register_subclass("umi_ft_handheld")
+@logs_refusals
 @dataclass(kw_only=True)
 class UmiFtHandheldTeleopConfig(TeleoperatorConfig, HandheldDeviceFields):
     """The handheld device seen as a teleoperator: its action is where the hand put the gripper."""

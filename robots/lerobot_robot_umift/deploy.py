@@ -71,6 +71,38 @@ class DeployReport:
     timing: dict
 
 
+class PolicyRobotMismatch(ValueError):
+    """The checkpoint and the ``--robot.*`` flags disagree on what flows between them."""
+
+
+def check_policy_fits_robot(policy_config, robot_config) -> None:
+    """Refuse a checkpoint whose action or camera size the robot's flags do not match, before connecting.
+
+    The policy resizes any image it gets and the robot would take the first numbers of a longer action,
+    so neither mismatch fails by itself: the arm would act on the wrong numbers (an ACP action's virtual
+    x sent as the gripper width in position mode) or the policy on a view it was not trained on.
+    """
+    from lerobot_umift.features import ACP_ACTION_DIM, POSITION_ACTION_DIM, RGB_KEY
+
+    action = policy_config.output_features.get("action")
+    robot_action_dim = ACP_ACTION_DIM if robot_config.action_mode == "acp" else POSITION_ACTION_DIM
+    if action is not None and action.shape[-1] != robot_action_dim:
+        mode = "acp" if action.shape[-1] == ACP_ACTION_DIM else "position"
+        raise PolicyRobotMismatch(
+            f"the policy acts with a {action.shape[-1]}-D action and --robot.action_mode={robot_config.action_mode} takes "
+            f"{robot_action_dim}: pass --robot.action_mode={mode} (every acp_umift variant, DP included, acts with the "
+            f"21-D ACP action; a DP's virtual target is its reference)"
+        )
+    rgb = policy_config.input_features.get(RGB_KEY)
+    if rgb is not None and tuple(rgb.shape[1:]) != (robot_config.image_height, robot_config.image_width):
+        height, width = rgb.shape[1:]
+        raise PolicyRobotMismatch(
+            f"the policy was trained on {height}x{width} images and --robot.image_height/width give "
+            f"{robot_config.image_height}x{robot_config.image_width}: pass --robot.image_height={height} "
+            f"--robot.image_width={width}"
+        )
+
+
 def run_policy(robot, policy, preprocessor, postprocessor, duration_s: float, task: str = "") -> DeployReport:
     """The deployment loop: observe -> policy inputs -> select_action -> send_action, at the robot's fps."""
     import torch
@@ -99,7 +131,12 @@ def run_policy(robot, policy, preprocessor, postprocessor, duration_s: float, ta
             with torch.inference_mode():
                 action = postprocessor(policy.select_action(preprocessor(batch)))
             action = action.squeeze(0).cpu().numpy()
-            robot.send_action(dict(zip(names, action[: len(names)].tolist())))
+            if action.shape != (len(names),):
+                raise PolicyRobotMismatch(
+                    f"the policy gave a {action.shape[-1]}-D action and the robot takes {len(names)} ({names[0]} ...): "
+                    f"check --robot.action_mode"
+                )
+            robot.send_action(dict(zip(names, action.tolist())))
             if robot.config.control_mode == "thread":
                 time.sleep(max(0.0, 1.0 / fps - (time.monotonic() - tick_start)))
     except SafetyThresholdExceeded as error:
@@ -131,6 +168,11 @@ def main(argv: list[str] | None = None) -> int:
 
     @parser.wrap()
     def _deploy(cfg: DeployConfig) -> int:
+        try:
+            check_policy_fits_robot(cfg.policy, cfg.robot)
+        except PolicyRobotMismatch as error:
+            print(f"umift deploy: {error}", file=sys.stderr)
+            return 2
         policy = get_policy_class(cfg.policy.type).from_pretrained(cfg.policy.pretrained_path, config=cfg.policy)
         policy.to(cfg.device)
         policy.eval()

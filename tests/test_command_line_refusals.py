@@ -1,0 +1,58 @@
+"""A refused flag reaches the user of each command line with the message that names it.
+
+LeRobot keeps the policy, robot and teleoperator configs in Optional fields, whose draccus decoding
+replaced the config's message by "Couldn't instantiate class X": these run the real commands.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BIN = Path(sys.executable).parent
+
+
+def run(command: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([str(BIN / command[0]), *command[1:]], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+@pytest.mark.parametrize(
+    ("command", "message"),
+    [
+        (
+            ["lerobot-train", "--policy.type=acp_umift", "--policy.n_action_steps=30", "--policy.push_to_hub=false",
+             "--dataset.repo_id=local/none", "--dataset.root=none"],
+            "lower --policy.n_action_steps or raise --policy.horizon",
+        ),
+        (
+            ["umift", "deploy", "--robot.type=umi_ft", "--robot.backend=real", "--policy.path=none"],
+            "needs --robot.ur_host=<UR5e IP address>",
+        ),
+        (
+            ["lerobot-record", "--robot.type=umi_ft_handheld", "--robot.session=none", "--teleop.type=umi_ft_handheld",
+             "--teleop.source=tape", "--dataset.repo_id=local/none", "--dataset.single_task=wipe"],
+            "source must be one of ('replay', 'live'), got 'tape'",
+        ),
+    ],
+    ids=["lerobot-train --policy", "umift deploy --robot", "lerobot-record --teleop"],
+)
+def test_a_refused_config_flag_is_named_on_the_command_line(command, message, tmp_path, hf_home):
+    result = run(command, tmp_path)
+    assert result.returncode != 0
+    assert message in result.stderr, result.stderr[-2000:]
+
+
+def test_umift_deploy_refuses_a_robot_that_does_not_fit_the_policy(tmp_path, hf_home, tiny_policy_dir, tiny_policy_image):
+    """Before connecting: a camera size other than the training images', and position mode for a 21-D policy."""
+    deploy = ["umift", "deploy", "--robot.type=umi_ft", "--robot.backend=sim", f"--policy.path={tiny_policy_dir}", "--duration=0.2"]
+    wrong_size = run(deploy, tmp_path)  # the robot's 224 px default
+    assert wrong_size.returncode == 2
+    assert f"--robot.image_height={tiny_policy_image} --robot.image_width={tiny_policy_image}" in wrong_size.stderr
+    size = [f"--robot.image_height={tiny_policy_image}", f"--robot.image_width={tiny_policy_image}"]
+    position = run([*deploy, *size, "--robot.action_mode=position"], tmp_path)
+    assert position.returncode == 2
+    assert "21-D action" in position.stderr and "pass --robot.action_mode=acp" in position.stderr
+    assert "deployed" not in position.stdout  # refused before the first action
