@@ -43,6 +43,26 @@ CAMERA_LEAD_S = 5e-4
 DEFAULT_TAIL_STEPS = 10
 
 
+class SimRecordArgumentError(ValueError):
+    """A ``umift sim-record`` argument that cannot be recorded; refused before anything is written."""
+
+
+def check_sim_record_arguments(task: str, scenario: str | None, episodes: int, root, image_size: int, seed: int,
+                               max_attempts_per_episode: int) -> None:
+    """Refuse, naming the flag, what would fail part-way (or write a folder that later commands refuse)."""
+    from pathlib import Path
+
+    from lerobot_umift.sim.tasks.base import task_class
+
+    for flag, value, least in (("--episodes", episodes, 1), ("--image-size", image_size, 1), ("--seed", seed, 0),
+                               ("--max-failed-seeds", max_attempts_per_episode, 1)):
+        if value < least:
+            raise SimRecordArgumentError(f"{flag} must be at least {least}, got {value}")
+    task_class(task)(scenario)  # an unknown task or scenario names the valid ones
+    if Path(root).exists():
+        raise SimRecordArgumentError(f"--root {root} already exists: choose a new folder (a dataset is never overwritten)")
+
+
 class ExpertGaveUpError(RuntimeError):
     """The scripted expert failed ``max_attempts_per_episode`` seeds in a row; the episodes before are kept."""
 
@@ -161,11 +181,8 @@ def sim_record(
     from lerobot_umift.data.converter import ConvertConfig, write_episodes
     from lerobot_umift.sim.experts.noise import NoisyExpert
     from lerobot_umift.sim.experts.settings import make_expert
-    from lerobot_umift.sim.tasks.base import task_class
 
-    if max_attempts_per_episode < 1:
-        raise ValueError(f"max_attempts_per_episode (--max-failed-seeds) must be at least 1, got {max_attempts_per_episode}")
-    task_class(task)
+    check_sim_record_arguments(task, scenario, episodes, root, image_size, seed, max_attempts_per_episode)
     expert = make_expert(task, expert_settings, seed=seed)  # before anything is written: a bad setting stops here
     scene_of_episode = episode_scenes(scene, episodes)
     kwargs = {"scenario": scenario, "observation_height": image_size, "observation_width": image_size}
@@ -280,6 +297,8 @@ def run(args: argparse.Namespace) -> int:
     """Entry point of ``umift sim-record``."""
     from lerobot_umift.sim.experts.noise import ExecutionNoiseConfig
     from lerobot_umift.sim.experts.settings import ExpertSettingError, parse_settings
+    from lerobot_umift.sim.scenes_wild import UnknownSceneError
+    from lerobot_umift.sim.tasks.base import UnknownNameError
 
     try:
         summary, report = sim_record(
@@ -291,7 +310,7 @@ def run(args: argparse.Namespace) -> int:
                                                  sigma_yaw_rad=math.radians(args.execution_noise_deg)),
             expert_settings=parse_settings(args.expert_setting),
         )
-    except ExpertSettingError as error:
+    except (ExpertSettingError, SimRecordArgumentError, UnknownNameError, UnknownSceneError) as error:
         print(f"umift sim-record: {error}", file=sys.stderr)
         return 2
     except ExpertGaveUpError as error:

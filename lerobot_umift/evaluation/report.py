@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections import defaultdict
 from dataclasses import dataclass
 from itertools import pairwise
@@ -80,6 +81,34 @@ def write_run_info(
     return path
 
 
+RUN_LAYOUT = "<task>/<acp|dp_force|dp>/<scenario>"
+"""The folder layout a run without ``umift_run.json`` is read from (its last three parts)."""
+
+
+def layout_of(folder: Path) -> tuple[str, str, str]:
+    """(task, policy variant, scenario) of a run folder laid out as :data:`RUN_LAYOUT`; a part that is not
+    a task, a variant or one of that task's scenarios raises :class:`ReportError` naming the layout."""
+    from lerobot_umift.sim.tasks import UnknownNameError, task_class
+
+    parts = folder.resolve().parts[-3:]
+    fix = (
+        f"write lerobot-eval outputs to --output_dir=<root>/{RUN_LAYOUT} (e.g. outputs/eval/WhiteboardWipe-v0/acp/normal; "
+        "a second --seed goes under another <root>), or label the folder with evaluation.report.write_run_info"
+    )
+    if len(parts) < 3:
+        raise ReportError(f"{folder} is not laid out as {RUN_LAYOUT}: {fix}")
+    task, variant, scenario = parts
+    try:
+        scenarios = task_class(task).scenarios
+    except UnknownNameError as error:
+        raise ReportError(f"{folder}: {error}; {fix}") from None
+    if variant not in VARIANT_LABELS:
+        raise ReportError(f"{folder}: {variant!r} is not a policy variant ({', '.join(VARIANT_LABELS)}); {fix}")
+    if scenario not in scenarios:
+        raise ReportError(f"{folder}: {scenario!r} is not a scenario of {task} ({', '.join(scenarios)}); {fix}")
+    return task, variant, scenario
+
+
 def read_run(folder: str | Path) -> EvalRun:
     """Read one run folder."""
     folder = Path(folder)
@@ -106,8 +135,8 @@ def read_run(folder: str | Path) -> EvalRun:
         policy, task, scenario = label["policy"], label["task"], label["scenario"]
         scene, training_data = label.get("scene", LAB), label.get("training_data", LAB)
     else:
-        task, variant, scenario = folder.parts[-3:]
-        policy = VARIANT_LABELS.get(variant, variant)
+        task, variant, scenario = layout_of(folder)
+        policy = VARIANT_LABELS[variant]
     videos = overall.get("video_paths") or []
     rewards = tuple(float(r) for entry in info.get("per_task") or [] for r in entry.get("metrics", {}).get("sum_rewards", []))
     return EvalRun(folder, policy, task, scenario, successes, episodes, videos[0] if videos else None, scene, training_data, rewards)
@@ -117,6 +146,8 @@ def find_runs(paths: list[str | Path]) -> list[EvalRun]:
     """Every run under the given folders."""
     folders: dict[Path, Path] = {}  # a folder under two of the paths counts once
     for path in paths:
+        if not Path(path).exists():
+            raise ReportError(f"{path} does not exist: pass the --output_dir folders of lerobot-eval (or a folder holding them)")
         for info in sorted(Path(path).rglob("eval_info.json")):
             folders.setdefault(info.parent.resolve(), info.parent)
     runs = [read_run(folder) for folder in folders.values()]
@@ -372,7 +403,11 @@ def write_report(paths: list[str | Path], output: str | Path) -> tuple[Path, str
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``umift report``."""
-    path, markdown = write_report(args.runs, args.output)
+    try:
+        path, markdown = write_report(args.runs, args.output)
+    except ReportError as error:
+        print(f"umift report: {error}", file=sys.stderr)
+        return 2
     print(markdown)
     print(f"wrote {path}")
     return 0

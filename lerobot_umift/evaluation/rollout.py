@@ -12,6 +12,8 @@ episode by episode.
 from __future__ import annotations
 
 import argparse
+import json
+import logging
 from collections import Counter
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -29,6 +31,8 @@ from lerobot_umift.sim.outcome import (
 )
 
 __all__ = ["ENDED_WITHOUT_SUCCESS", "SAFETY_STOP", "STEP_LIMIT", "SUCCESS", "ForceTrace", "episode_outcome"]
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -138,7 +142,14 @@ def rollout_episodes(
     from lerobot_umift.sim.env import UmiftEnv
 
     policy, preprocessor, postprocessor = loaded or load_policy(policy_path, device)
-    image_size = image_size or trained_image_size(policy.config)
+    if image_size is None:
+        image_size = trained_image_size(policy.config)
+    else:
+        trained = policy.config.input_features.get(RGB_KEY)
+        if trained is not None and tuple(trained.shape[-2:]) != (image_size, image_size):
+            logger.warning("cameras at %d px for a policy trained on %s images, as --image-size asks",
+                           image_size, "x".join(map(str, trained.shape[-2:])))
+            policy.accepts_other_image_sizes = True
     env = UmiftEnv(task, scenario=scenario, observation_height=image_size, observation_width=image_size, scene=scene)
     geometry = env.loop_config.geometry
     depth_unit = getattr(policy.config, "depth_unit", "mm")
@@ -207,6 +218,9 @@ def check_policy_and_scene(checkpoint: str | Path, task: str, scenario: str | No
     if not (Path(checkpoint) / "config.json").is_file():
         raise SystemExit(f"{checkpoint} is not a policy folder (no config.json): pass the pretrained_model folder "
                          "lerobot-train wrote, e.g. outputs/train/checkpoints/last/pretrained_model")
+    if not (Path(checkpoint) / "model.safetensors").is_file():
+        raise SystemExit(f"{checkpoint} has a config.json but no model.safetensors: an unfinished checkpoint? Pass one "
+                         "that lerobot-train finished writing (checkpoints/<step>/pretrained_model)")
     from lerobot_umift.sim.tasks.base import UnknownNameError, task_class
 
     try:
@@ -219,6 +233,24 @@ def check_policy_and_scene(checkpoint: str | Path, task: str, scenario: str | No
         check_scene(scene)
     except UnknownSceneError as error:
         raise SystemExit(f"{error} (--scene)") from None
+
+
+def check_forces_folder(folder: Path, checkpoint: str | Path, task: str, scenario: str) -> None:
+    """Refuse a ``--forces-out`` eval folder laid out for another task, policy variant or scenario than this
+    rollout's (``umift report`` would plot the trace as that run's); a folder of any other layout is taken as is."""
+    from lerobot_umift.evaluation.report import ReportError, layout_of
+
+    try:
+        laid_out_as = layout_of(folder)
+    except ReportError:
+        return
+    variant = json.loads((Path(checkpoint) / "config.json").read_text()).get("variant", "acp")
+    if laid_out_as != (task, variant, scenario):
+        raise SystemExit(
+            f"--forces-out {folder} is the eval folder of {'/'.join(laid_out_as)} (task/variant/scenario), and this "
+            f"rollout is the {variant} checkpoint on {task}/{scenario}: umift report would plot it as that run's. "
+            f"Pass the folder of this rollout's lerobot-eval, .../{task}/{variant}/{scenario}"
+        )
 
 
 def add_policy_in_sim_arguments(parser: argparse.ArgumentParser) -> None:
@@ -236,9 +268,12 @@ def add_policy_in_sim_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``umift rollout``."""
-    if args.episodes < 1:
-        raise SystemExit(f"--episodes must be at least 1, got {args.episodes}")
+    for flag, value in (("--episodes", args.episodes), ("--max-steps", args.max_steps), ("--image-size", args.image_size)):
+        if value is not None and value < 1:
+            raise SystemExit(f"{flag} must be at least 1, got {value}")
     check_policy_and_scene(args.checkpoint, args.task, args.scenario, args.scene)
+    if args.forces_out is not None:
+        check_forces_folder(Path(args.forces_out), args.checkpoint, args.task, args.scenario)
     from lerobot_umift.evaluation.step_log import write_step_log
 
     seeds = range(args.seed, args.seed + args.episodes)

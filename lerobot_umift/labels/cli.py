@@ -49,13 +49,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Label the dataset named on the command line and print a summary."""
-    config = AcpLabelConfig(
-        k_max_n_per_m=args.k_max,
-        k_min_n_per_m=args.k_min,
-        f_low_n=args.f_low,
-        f_high_n=args.f_high,
-        smoothing_window_samples=args.window,
-    )
+    flags = {"k_max_n_per_m": "--k-max", "k_min_n_per_m": "--k-min", "f_low_n": "--f-low", "f_high_n": "--f-high",
+             "smoothing_window_samples": "--window"}
+    try:
+        config = AcpLabelConfig(**{field: getattr(args, flag[2:].replace("-", "_")) for field, flag in flags.items()})
+    except ValueError as error:
+        message = str(error)
+        for field, flag in flags.items():
+            message = message.replace(f"AcpLabelConfig.{field}", flag).replace(field, flag)
+        print(f"umift label: {message}", file=sys.stderr)
+        return 2
     try:
         dataset = label_dataset(
             args.repo_id,
@@ -66,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
             keep_wrench_block=args.keep_wrench_block,
             wrench_frames=args.wrench_frames,
         )
-    except (MissingFeaturesError, WrenchFramesError, FileExistsError) as error:
+    except (MissingFeaturesError, WrenchFramesError, FileExistsError, FileNotFoundError) as error:
         print(f"umift label: {error}", file=sys.stderr)
         return 2
     stiffness = dataset.meta.stats["action"]

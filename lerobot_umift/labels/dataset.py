@@ -50,6 +50,20 @@ class MissingFeaturesError(ValueError):
     """A dataset lacks the features a step needs; the message names them and the command that makes them."""
 
 
+class DatasetNotFoundError(FileNotFoundError):
+    """A ``--root`` that holds no LeRobot dataset."""
+
+
+def check_dataset_root(root: str | Path | None, flag: str = "--root") -> None:
+    """Refuse a local dataset folder without ``meta/info.json`` before LeRobot looks for it on the Hub (and
+    creates the folder); ``None`` (a Hub dataset in the cache) passes."""
+    if root is not None and not (Path(root) / "meta" / "info.json").is_file():
+        raise DatasetNotFoundError(
+            f"no LeRobot dataset at {flag} {root} (no meta/info.json): pass the folder that umift sim-record, "
+            "lerobot-record (--dataset.root) or umift convert wrote"
+        )
+
+
 @dataclass(frozen=True)
 class SourceTable:
     """The columns of a source dataset the labels need, one row per frame in on-disk order."""
@@ -231,7 +245,13 @@ def label_dataset(
     output_root = Path(output_root)
     if output_root.exists():
         raise FileExistsError(f"output root {output_root} already exists: choose a new --output-root or delete it")
+    check_dataset_root(root)
     source = LeRobotDataset(repo_id, root=root)
+    if F.POSITION_ACTION_KEY in source.meta.features or source.meta.features["action"].get("names") == list(F.ACP_ACTION_NAMES):
+        raise MissingFeaturesError(
+            f"{source.root} is already labelled (it holds {F.POSITION_ACTION_KEY} and the 21-D ACP action that umift label "
+            "writes): train on it with lerobot-train --dataset.root=..., or label the recording it came from"
+        )
     if wrench_frames is not None:
         frames, recorded = resolve_wrench_frames(wrench_frames, source.root)
         if recorded is not None and frames != recorded:

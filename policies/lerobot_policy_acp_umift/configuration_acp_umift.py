@@ -341,6 +341,13 @@ class AcpUmiftConfig(PreTrainedConfig):
         missing = [key for key in needed if key not in self.input_features]
         if "action" not in self.output_features:
             missing.append("action")
+        images = [key for key in missing if key in (F.RGB_KEY, F.DEPTH_KEY)]
+        if images:
+            raise ValueError(
+                f"acp_umift ({self.variant}) reads RGB-D in every variant, DP included, and the dataset lacks {images}: "
+                "record with the phone's depth (lerobot-record --robot.type=umi_ft_handheld), umift sim-record, or umift "
+                "convert of sessions that hold phone/depth.npz (labelling does not add images)"
+            )
         if missing:
             raise ValueError(
                 f"acp_umift ({self.variant}) needs features {missing} that the dataset lacks: record with the UMI-FT "
@@ -368,6 +375,11 @@ class AcpUmiftConfig(PreTrainedConfig):
                 )
         action = tuple(self.output_features["action"].shape)
         allowed = [(F.ACP_ACTION_DIM,)] + ([(F.POSITION_ACTION_DIM,)] if self.variant == "dp" else [])
+        if action not in allowed and self.pretrained_path is not None and action == (F.POSITION_ACTION_DIM,):
+            raise ValueError(
+                f"the env gives a {action[0]}-D position action and acp_umift ({self.variant}) acts with the 21-D ACP "
+                "action: drop --env.action_mode=position (it is for policies with a 10-D position action)"
+            )
         if action not in allowed:
             raise ValueError(
                 f"action has shape {action}; acp_umift ({self.variant}) trains on {allowed}: label the dataset with "

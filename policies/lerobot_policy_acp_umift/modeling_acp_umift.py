@@ -579,6 +579,21 @@ def checkpoint_training_state_dir(pretrained_dir: Path) -> Path | None:
     return step_dir / TRAINING_STATE_DIR
 
 
+def check_image_size(config: AcpUmiftConfig, rgb: Tensor) -> None:
+    """Refuse camera images of another size than the policy's training images, naming the flags that set it."""
+    trained = config.input_features.get(UF.RGB_KEY)
+    if trained is None:
+        return
+    height, width = trained.shape[-2:]
+    if tuple(rgb.shape[-2:]) != (height, width):
+        raise ValueError(
+            f"acp_umift was trained on {height}x{width} images and is given {rgb.shape[-2]}x{rgb.shape[-1]}: give it "
+            f"the training size (lerobot-eval: --env.observation_height={height} --env.observation_width={width}; "
+            f"umift deploy: --robot.image_height={height} --robot.image_width={width}; umift rollout reads it from "
+            "the checkpoint)"
+        )
+
+
 class AcpUmiftPolicy(PreTrainedPolicy):
     """ACP (and its DP baselines): observations in, the 21-D absolute action the compliance controllers execute out."""
 
@@ -612,6 +627,9 @@ class AcpUmiftPolicy(PreTrainedPolicy):
         if config.use_ema:
             self.ema_model = copy.deepcopy(self.model).requires_grad_(False)
         self._queues: dict[str, deque] = {}
+        # select_action refuses cameras of another size than the training images (the model would resize
+        # them silently); a caller that means it (umift rollout --image-size) sets this.
+        self.accepts_other_image_sizes = False
         self.reset()
 
     def set_action_bounds(self, low: np.ndarray, high: np.ndarray) -> None:
@@ -748,6 +766,8 @@ class AcpUmiftPolicy(PreTrainedPolicy):
         missing = [k for k in self._queues if k != ACTION and k not in current]
         if missing:
             raise KeyError(f"acp_umift.select_action is missing observation keys {missing}")
+        if not self.accepts_other_image_sizes:
+            check_image_size(self.config, current[UF.RGB_KEY])
         window = current.get(UF.WRENCH_WINDOW_KEY)
         if window is not None and window.ndim == 2:
             current[UF.WRENCH_WINDOW_KEY] = window.unsqueeze(0)

@@ -82,8 +82,25 @@ def test_an_expert_that_keeps_failing_stops_with_the_fix_named(tmp_path, hf_home
     assert json.loads((root / "meta" / "info.json").read_text())["total_episodes"] == 0  # finalised, not left half-written
     assert "Episodes: 0; frames: 0" in (root / "README.md").read_text()  # and its card says what it holds
     assert "trying the next seed" not in caplog.text  # the only seed it may try was its last
-    with pytest.raises(ValueError, match="--max-failed-seeds"):
-        umift(["sim-record", "--max-failed-seeds", "0", "--repo-id", "local/x", "--root", str(tmp_path / "x")])
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--episodes", "0"], "--episodes must be at least 1, got 0"),
+        (["--seed", "-1"], "--seed must be at least 0, got -1"),
+        (["--image-size", "0"], "--image-size must be at least 1, got 0"),
+        (["--max-failed-seeds", "0"], "--max-failed-seeds must be at least 1, got 0"),
+        (["--scenario", "fork"], "unknown scenario 'fork' for WhiteboardWipe-v0"),
+        (["--scene", "garden"], "unknown scene(s) ['garden']"),
+    ],
+)
+def test_a_bad_argument_is_one_line_naming_the_flag_and_writes_nothing(tmp_path, capsys, flags, message):
+    root = tmp_path / "x"
+    assert umift(["sim-record", *flags, "--repo-id", "local/x", "--root", str(root)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("umift sim-record: ") and message in err and "Traceback" not in err
+    assert not root.exists()
 
 
 def test_expert_settings_reach_the_expert_and_a_wrong_name_records_nothing(tmp_path, hf_home, capsys):

@@ -94,6 +94,32 @@ def test_a_folder_without_eval_outputs_or_with_a_bad_label_is_refused(tmp_path):
         write_report([tmp_path], tmp_path / "report")
 
 
+@pytest.mark.parametrize(
+    ("parts", "message"),
+    [
+        (("eval_wipe_acp",), "unknown task"),
+        (("WhiteboardWipe-v0", "ACP", "normal"), "'ACP' is not a policy variant"),
+        (("WhiteboardWipe-v0", "acp", "board-height"), "'board-height' is not a scenario of WhiteboardWipe-v0"),
+        (("WhiteboardWipe-v0", "acp", "normal", "seed1000"), "unknown task .acp."),
+    ],
+    ids=["flat", "variant", "scenario typo", "seed folder below"],
+)
+def test_a_folder_not_laid_out_as_task_policy_scenario_is_refused_naming_the_layout(tmp_path, parts, message):
+    _eval_output(tmp_path.joinpath("eval", *parts), 1, 5)
+    with pytest.raises(ReportError, match=message) as refused:
+        write_report([tmp_path / "eval"], tmp_path / "report")
+    assert "<task>/<acp|dp_force|dp>/<scenario>" in str(refused.value)
+
+
+def test_the_report_of_the_run_folder_itself_and_its_command_line_errors(tmp_path, monkeypatch, capsys):
+    folder = _eval_output(tmp_path / "WhiteboardWipe-v0" / "dp" / "normal", 2, 5)
+    monkeypatch.chdir(folder)
+    (run,) = find_runs(["."])
+    assert (run.task, run.policy, run.scenario) == ("WhiteboardWipe-v0", "DP", "normal")
+    assert umift(["report", str(tmp_path / "missing"), "--output", str(tmp_path / "report")]) == 2
+    assert "missing does not exist" in capsys.readouterr().err
+
+
 def test_force_plots_follow_the_table_order(tmp_path):
     import numpy as np
 

@@ -119,6 +119,23 @@ def test_cli_refuses_a_folder_that_is_not_a_policy_and_unknown_names(tmp_path, t
         main(["rollout", str(tmp_path)])
     with pytest.raises(SystemExit, match="--episodes must be at least 1"):
         main(["rollout", str(tmp_path), "--episodes", "0"])
+    for flag in ("--max-steps", "--image-size"):  # 0 was read as "not given"
+        with pytest.raises(SystemExit, match=f"{flag} must be at least 1, got 0"):
+            main(["rollout", str(tiny_policy_dir), flag, "0"])
+    unfinished = tmp_path / "unfinished"
+    unfinished.mkdir()
+    (unfinished / "config.json").write_text((tiny_policy_dir / "config.json").read_text())
+    with pytest.raises(SystemExit, match="no model.safetensors"):
+        main(["rollout", str(unfinished)])
+
+
+def test_cli_refuses_a_force_trace_folder_of_another_run(tmp_path, tiny_policy_dir):
+    """The tiny policy is an ACP: its trace must not land in DP's eval folder, nor another scenario's."""
+    from lerobot_umift.cli import main
+
+    for laid_out_as in ("WhiteboardWipe-v0/dp/normal", "WhiteboardWipe-v0/acp/board_height", "SkewerZucchini-v0/acp/normal"):
+        with pytest.raises(SystemExit, match=f"is the eval folder of {laid_out_as} .* the acp checkpoint on WhiteboardWipe-v0/normal"):
+            main(["rollout", str(tiny_policy_dir), "--forces-out", str(tmp_path / "eval" / laid_out_as)])
 
 
 def test_a_rollout_in_another_scene_sees_other_surroundings_of_the_same_scene(tiny_policy_dir):

@@ -74,6 +74,25 @@ def test_missing_state_names_the_command(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_a_dataset_labelled_already_or_a_root_without_a_dataset_is_refused_by_the_command(raw_dataset, tmp_path, capsys):
+    from lerobot_umift.cli import main
+
+    def label(root, output):
+        return main(["label", "local/raw", "--root", str(root), "--output-repo-id", "local/x", "--output-root", str(output)])
+
+    assert label(raw_dataset, tmp_path / "labelled") == 0
+    capsys.readouterr()
+    assert label(tmp_path / "labelled", tmp_path / "twice") == 2
+    assert "is already labelled" in capsys.readouterr().err and not (tmp_path / "twice").exists()
+    missing = tmp_path / "not_recorded"
+    assert label(missing, tmp_path / "out") == 2
+    assert "no LeRobot dataset at --root" in capsys.readouterr().err
+    assert not missing.exists()  # LeRobot's lookup created it, and then sim-record refused the folder
+    assert main(["label", "local/raw", "--root", str(raw_dataset), "--output-repo-id", "local/x", "--output-root",
+                 str(tmp_path / "out"), "--k-min", "3000", "--k-max", "200"]) == 2
+    assert "--k-min (3000.0) must not exceed --k-max (200.0)" in capsys.readouterr().err
+
+
 def test_existing_output_root_is_refused(raw_dataset, tmp_path):
     with pytest.raises(FileExistsError, match="--output-root"):
         label_dataset("local/raw", raw_dataset, "local/lab", tmp_path)

@@ -170,6 +170,22 @@ def test_select_action_shape_and_action_queue():
     assert len(policy._queues["action"]) == 0
 
 
+def test_select_action_refuses_cameras_of_another_size_than_the_training_images():
+    import torch.nn.functional as functional
+
+    policy = _policy()
+    policy.eval()
+    observation = _observation(make_batch(batch_size=1))
+    trained = policy.config.input_features[F.RGB_KEY].shape[-1]
+    larger = dict(observation)
+    for key in (F.RGB_KEY, F.DEPTH_KEY):
+        larger[key] = functional.interpolate(observation[key], size=(2 * trained, 2 * trained))
+    with pytest.raises(ValueError, match=f"--env.observation_height={trained} --env.observation_width={trained}"):
+        policy.select_action(larger)
+    policy.accepts_other_image_sizes = True  # umift rollout --image-size: asked for, so it acts
+    assert policy.select_action(larger).shape == (1, F.ACP_ACTION_DIM)
+
+
 def test_select_action_returns_the_chunk_in_order_and_in_absolute_poses():
     policy = _policy()
     policy.eval()
@@ -344,6 +360,17 @@ def test_mismatched_features_fail_at_construction():
     inputs, outputs = policy_features(action_dim=10)
     with pytest.raises(ValueError, match="umift label"):
         AcpUmiftConfig(input_features=inputs, output_features=outputs, variant="acp").validate_features()
+    # Loaded to evaluate: the 10-D action comes from the env's flag, not from the dataset.
+    loaded = AcpUmiftConfig(input_features=inputs, output_features=outputs, variant="acp")
+    loaded.pretrained_path = "outputs/train/checkpoints/last/pretrained_model"
+    with pytest.raises(ValueError, match="drop --env.action_mode=position"):
+        loaded.validate_features()
+    for variant in ("acp", "dp"):  # labelling cannot add depth: the error says where it comes from
+        inputs, outputs = policy_features()
+        inputs.pop(F.DEPTH_KEY)
+        with pytest.raises(ValueError, match=r"reads RGB-D in every variant.*umift sim-record") as refused:
+            AcpUmiftConfig(input_features=inputs, output_features=outputs, variant=variant).validate_features()
+        assert "label it" not in str(refused.value)
 
 
 @pytest.mark.parametrize(
