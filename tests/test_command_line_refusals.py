@@ -32,12 +32,16 @@ def run(command: list[str], cwd: Path) -> subprocess.CompletedProcess:
             "needs --robot.ur_host=<UR5e IP address>",
         ),
         (
+            ["umift", "deploy", "--robot.type=umi_ft", "--policy.path=outputs/train/checkpoints/lats/pretrained_model"],
+            "is not a policy folder (no config.json): pass the pretrained_model folder lerobot-train wrote",
+        ),
+        (
             ["lerobot-record", "--robot.type=umi_ft_handheld", "--robot.session=none", "--teleop.type=umi_ft_handheld",
              "--teleop.source=tape", "--dataset.repo_id=local/none", "--dataset.single_task=wipe"],
             "source must be one of ('replay', 'live'), got 'tape'",
         ),
     ],
-    ids=["lerobot-train --policy", "umift deploy --robot", "lerobot-record --teleop"],
+    ids=["lerobot-train --policy", "umift deploy --robot", "umift deploy --policy.path", "lerobot-record --teleop"],
 )
 def test_a_refused_config_flag_is_named_on_the_command_line(command, message, tmp_path, hf_home):
     result = run(command, tmp_path)

@@ -213,14 +213,26 @@ def outcome_summary(traces: Iterable[ForceTrace]) -> str:
     return f"{counts.get(SUCCESS, 0)}/{len(traces)} success" + (f"; {others}" if others else "")
 
 
+class NotAPolicyFolderError(ValueError):
+    """A checkpoint path that holds no finished lerobot-train policy."""
+
+
+def check_policy_folder(checkpoint: str | Path) -> None:
+    """Refuse, with the fix, a folder that holds no policy lerobot-train finished writing."""
+    if not (Path(checkpoint) / "config.json").is_file():
+        raise NotAPolicyFolderError(f"{checkpoint} is not a policy folder (no config.json): pass the pretrained_model folder "
+                                    "lerobot-train wrote, e.g. outputs/train/checkpoints/last/pretrained_model")
+    if not (Path(checkpoint) / "model.safetensors").is_file():
+        raise NotAPolicyFolderError(f"{checkpoint} has a config.json but no model.safetensors: an unfinished checkpoint? "
+                                    "Pass one that lerobot-train finished writing (checkpoints/<step>/pretrained_model)")
+
+
 def check_policy_and_scene(checkpoint: str | Path, task: str, scenario: str | None, scene: str = "lab") -> None:
     """Refuse, with the fix, a folder that is not a policy and an unknown task, scenario or scene, before the policy loads."""
-    if not (Path(checkpoint) / "config.json").is_file():
-        raise SystemExit(f"{checkpoint} is not a policy folder (no config.json): pass the pretrained_model folder "
-                         "lerobot-train wrote, e.g. outputs/train/checkpoints/last/pretrained_model")
-    if not (Path(checkpoint) / "model.safetensors").is_file():
-        raise SystemExit(f"{checkpoint} has a config.json but no model.safetensors: an unfinished checkpoint? Pass one "
-                         "that lerobot-train finished writing (checkpoints/<step>/pretrained_model)")
+    try:
+        check_policy_folder(checkpoint)
+    except NotAPolicyFolderError as error:
+        raise SystemExit(str(error)) from None
     from lerobot_umift.sim.tasks.base import UnknownNameError, task_class
 
     try:

@@ -14,6 +14,7 @@ dataset and the sim env give.
 import logging
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from lerobot.configs import parser
@@ -21,6 +22,12 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.robots.config import RobotConfig
 
 logger = logging.getLogger(__name__)
+
+
+def looks_local(policy_path: str) -> bool:
+    """A ``--policy.path`` meant as a folder here (it exists, or is written as a path), not a Hub repo id."""
+    path = Path(policy_path)
+    return path.exists() or path.is_absolute() or policy_path.startswith(".") or policy_path.count("/") > 1
 
 
 @dataclass
@@ -45,6 +52,10 @@ class DeployConfig:
         if self.robot is None:
             raise ValueError("--robot.type=umi_ft is required")
         policy_path = parser.get_path_arg("policy")
+        if policy_path and looks_local(policy_path):
+            from lerobot_umift.evaluation.rollout import check_policy_folder
+
+            check_policy_folder(policy_path)
         if policy_path:
             overrides = parser.get_cli_overrides("policy") or []
             self.policy = PreTrainedConfig.from_pretrained(policy_path, cli_overrides=overrides)
