@@ -47,7 +47,12 @@ class WrenchSamples:
 
 @runtime_checkable
 class RobotBackend(Protocol):
-    """What the compliance loop needs from an arm. Methods never block longer than one tick."""
+    """What the compliance loop needs from an arm. Methods never block longer than one tick.
+
+    A backend whose :meth:`wait_for_tick` only sleeps (it changes no state a reader could see half-done)
+    may say so with a class attribute ``waits_by_sleeping = True``; the control runner then waits
+    outside the lock that readers of the backend's state take.
+    """
 
     control_period_s: float
 

@@ -9,6 +9,7 @@ until :meth:`ComplianceLoop.clear_stop`; it is reported in the tick's :class:`Ti
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections import deque
@@ -179,6 +180,17 @@ class ComplianceLoop:
 
     def tick(self) -> TickReport:
         """Run one control tick, then wait for the next one."""
+        return self.await_next_tick(self.command_tick())
+
+    def await_next_tick(self, commanded: TickReport) -> TickReport:
+        """Wait for the next tick (:meth:`RobotBackend.wait_for_tick`) after :meth:`command_tick`; the report with its time."""
+        time_s = self.backend.wait_for_tick()
+        self.timing.record(time_s, self.config.admittance.dt_s)
+        return dataclasses.replace(commanded, time_s=time_s)
+
+    def command_tick(self) -> TickReport:
+        """The tick's work before its wait: read the sensors, check safety, command the arm and (at the grasp
+        rate) the fingers. Its report's time is NaN until :meth:`await_next_tick` sets it."""
         if self.targets is None:
             raise RuntimeError("ComplianceLoop.tick() before start(): call start() once the backend is connected")
         state = self.backend.read_state()
@@ -205,9 +217,7 @@ class ComplianceLoop:
             self._stop(event)
         if self._stopped_by is not None:
             self.backend.hold()
-            time_s = self.backend.wait_for_tick()
-            self.timing.record(time_s, self.config.admittance.dt_s)
-            return TickReport(time_s, self.admittance.world_T_command, wrench_tcp, self._grasp_force_n, event, stopped=True)
+            return TickReport(math.nan, self.admittance.world_T_command, wrench_tcp, self._grasp_force_n, event, stopped=True)
 
         world_R_tcp = state.world_T_tcp[:3, :3]
         wrench_world = np.concatenate([world_R_tcp @ wrench_tcp[:3], world_R_tcp @ wrench_tcp[3:]])
@@ -228,6 +238,4 @@ class ComplianceLoop:
                 speed_mm_s = 0.0
             self.backend.command_gripper_velocity(speed_mm_s / 1000.0)
         self._tick_index += 1
-        time_s = self.backend.wait_for_tick()
-        self.timing.record(time_s, self.config.admittance.dt_s)
-        return TickReport(time_s, command, wrench_tcp, self._grasp_force_n)
+        return TickReport(math.nan, command, wrench_tcp, self._grasp_force_n)

@@ -32,7 +32,12 @@ ACTION_MODES = ("acp", "position")
 
 
 class WristCamera(Protocol):
-    """The phone (or its simulated twin): one RGB-D frame at the current time."""
+    """The phone (or its simulated twin): one RGB-D frame at the current time.
+
+    A camera that renders the backend's own state (the simulated phone) says so with a class attribute
+    ``renders_backend_state = True``: it is then read under the control runner's tick lock, so its frame
+    and the arm's state are of the same tick. The real phone is read outside it.
+    """
 
     def read(self) -> tuple[np.ndarray, np.ndarray]:
         """(rgb (H, W, 3) uint8, depth (H, W) float32 metres)."""
@@ -209,11 +214,14 @@ class CompliantArm:
     def observe(self) -> dict[str, np.ndarray]:
         """state (22), joints (6), wrench window (32, 12), and the camera's rgb / depth (metres)."""
         self.runner.raise_if_stopped()
+        renders_backend_state = getattr(self.camera, "renders_backend_state", False)
         with self.runner.tick_lock:
             robot_state = self.backend.read_state()
             times, history = self.loop.wrench_history()
-            window = self.observe_window(times, history)
-            frame = self.camera.read() if self.camera is not None else None
+            frame = self.camera.read() if self.camera is not None and renders_backend_state else None
+        window = self.observe_window(times, history)
+        if self.camera is not None and not renders_backend_state:  # the phone: no need to hold the ticks
+            frame = self.camera.read()
         state = np.empty(STATE_DIM, dtype=np.float32)
         state[:9] = matrix_to_pose9(robot_state.world_T_tcp)
         state[9] = robot_state.gripper_width_m

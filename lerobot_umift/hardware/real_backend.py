@@ -82,6 +82,9 @@ class RealBackendConfig:
 class RealUmiFtBackend:
     """UR5e arm + WSG50 gripper + a finger-wrench source, as one :class:`RobotBackend`."""
 
+    waits_by_sleeping = True
+    """:meth:`wait_for_tick` only sleeps to the next deadline: the control runner waits outside its tick lock."""
+
     def __init__(
         self,
         config: RealBackendConfig,

@@ -31,6 +31,9 @@ JOINT_NAMES = tuple(f"joint_{i}.pos" for i in range(6))
 class SimWristCamera:
     """The simulated iPhone: the env's wrist camera, depth converted to metres."""
 
+    renders_backend_state = True
+    """It renders the physics the control loop steps: read under the loop's tick lock."""
+
     def __init__(self, env) -> None:
         self.env = env
 

@@ -148,3 +148,47 @@ def test_force_window_is_the_consumed_stream_at_stride_4():
     np.testing.assert_allclose(window[-1], history[-1], atol=1e-6)
     np.testing.assert_allclose(window[-2], history[-5], atol=1e-6)
     np.testing.assert_allclose(window[0], history[-1 - 4 * 31], atol=1e-6)
+
+
+class SleepingBackend(PointMassBackend):
+    """A point mass whose tick wait blocks until the test lets it go, as the real arm's rate limiter sleeps."""
+
+    waits_by_sleeping = True
+
+    def __init__(self, *args, **kwargs) -> None:
+        import threading
+
+        super().__init__(*args, **kwargs)
+        self.in_wait = threading.Event()
+        self.release = threading.Event()
+
+    def wait_for_tick(self) -> float:
+        self.in_wait.set()
+        self.release.wait()
+        return super().wait_for_tick()
+
+
+class PhoneStandIn:
+    """A camera that, like the phone, does not render the backend's state."""
+
+    def read(self):
+        return np.zeros((8, 8, 3), np.uint8), np.full((8, 8), 0.4, np.float32)
+
+
+def test_observing_a_real_arm_does_not_wait_for_the_control_thread_s_sleep():
+    import threading
+
+    backend = SleepingBackend(None, make_transform(translation=(0.3, 0.0, 0.3)))
+    arm = CompliantArm(backend, camera=PhoneStandIn(), config=CompliantArmConfig(), runner_mode="thread")
+    arm.connect()
+    try:
+        assert backend.in_wait.wait(5.0)  # the control thread sleeps to its next tick
+        observed = []
+        reader = threading.Thread(target=lambda: observed.append(arm.observe()), daemon=True)
+        reader.start()
+        reader.join(5.0)  # a deadlock guard, not a timing: the sleep never ends until released below
+        assert observed, "observe() waited for the control thread's sleep"
+        assert observed[0]["state"][:3] == pytest.approx([0.3, 0.0, 0.3], abs=1e-6) and observed[0]["rgb"].shape == (8, 8, 3)
+    finally:
+        backend.release.set()
+        arm.disconnect()
