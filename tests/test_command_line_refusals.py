@@ -60,3 +60,18 @@ def test_umift_deploy_refuses_a_robot_that_does_not_fit_the_policy(tmp_path, hf_
     assert position.returncode == 2
     assert "21-D action" in position.stderr and "pass --robot.action_mode=acp" in position.stderr
     assert "deployed" not in position.stdout  # refused before the first action
+
+
+def test_a_robot_rate_other_than_the_training_frames_is_refused(tiny_policy_dir, tiny_policy_image):
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot_robot_umift import UmiFtConfig
+    from lerobot_robot_umift.deploy import PolicyRobotMismatch, check_policy_fits_robot
+
+    policy = PreTrainedConfig.from_pretrained(tiny_policy_dir)
+    policy.dataset_fps = 10.0  # lerobot-train writes the dataset's rate
+    size = {"image_height": tiny_policy_image, "image_width": tiny_policy_image}
+    check_policy_fits_robot(policy, UmiFtConfig(fps=10, **size))
+    with pytest.raises(PolicyRobotMismatch, match=r"--robot.fps=20 would play each chunk 2 times as fast: pass --robot.fps=10"):
+        check_policy_fits_robot(policy, UmiFtConfig(fps=20, **size))
+    policy.dataset_fps = None  # a checkpoint written before the rate was recorded: not checked
+    check_policy_fits_robot(policy, UmiFtConfig(fps=20, **size))

@@ -127,6 +127,8 @@ class AcpUmiftConfig(PreTrainedConfig):
         k_min_n_per_m, k_max_n_per_m: range stiffness outputs are clipped to.
         fallback_position_range_m: +- range of relative positions used for normalisation when the
             policy is built without a dataset (from a checkpoint it is loaded instead).
+        dataset_fps: the frame rate of the training dataset, written at training (None: unknown); the
+            horizon and executed steps are its frames, so ``umift deploy`` refuses another robot rate.
         optimizer_lr, optimizer_weight_decay, optimizer_betas, scheduler_warmup_steps: AdamW and
             its cosine schedule (SPEC 6 public values).
         optimizer_backbone_lr: learning rate of the two image backbones. Unset, it is the public
@@ -196,6 +198,7 @@ class AcpUmiftConfig(PreTrainedConfig):
     k_min_n_per_m: float = K_MIN_N_PER_M
     k_max_n_per_m: float = K_MAX_N_PER_M
     fallback_position_range_m: float = 0.3
+    dataset_fps: float | None = None
 
     optimizer_lr: float = 3e-4
     optimizer_backbone_lr: float | None = None

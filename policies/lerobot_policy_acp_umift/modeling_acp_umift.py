@@ -615,6 +615,7 @@ class AcpUmiftPolicy(PreTrainedPolicy):
         self.config = config
         self.model = AcpUmiftModel(config)
         if dataset_meta is not None:
+            config.dataset_fps = float(dataset_meta.fps)
             columns = _read_dataset_columns(dataset_meta)
             if columns is not None:
                 low, high = relative_action_bounds(config, columns["action"], columns["state"], columns["episode"], columns["frame"])

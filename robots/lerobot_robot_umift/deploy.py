@@ -104,6 +104,13 @@ def check_policy_fits_robot(policy_config, robot_config) -> None:
             f"{robot_action_dim}: pass --robot.action_mode={mode} (every acp_umift variant, DP included, acts with the "
             f"21-D ACP action; a DP's virtual target is its reference)"
         )
+    trained_fps = getattr(policy_config, "dataset_fps", None)
+    if trained_fps is not None and float(robot_config.fps) != trained_fps:
+        raise PolicyRobotMismatch(
+            f"the policy was trained on {trained_fps:g} fps frames (its horizon and executed steps are those frames) "
+            f"and --robot.fps={robot_config.fps} would play each chunk {robot_config.fps / trained_fps:g} times as fast: "
+            f"pass --robot.fps={trained_fps:g}"
+        )
     rgb = policy_config.input_features.get(RGB_KEY)
     if rgb is not None and tuple(rgb.shape[1:]) != (robot_config.image_height, robot_config.image_width):
         height, width = rgb.shape[1:]
