@@ -75,6 +75,10 @@ class TickReport:
     stopped: bool = False
 
 
+REFUSAL_LOG_EVERY_TICKS = 500
+"""A stretch of refused admittance inputs is logged at its first tick and then once a second (at 500 Hz)."""
+
+
 @dataclass
 class LoopTiming:
     """Achieved rate and lateness of the ticks, on the backend's clock."""
@@ -118,6 +122,7 @@ class ComplianceLoop:
         self._last_wrench_time_s: float | None = None
         self._grasp_target_over_limit = False
         self._tick_index = 0
+        self.refused_admittance_ticks = 0  # consecutive ticks whose admittance input was refused (held)
         self._stopped_by: SafetyEvent | None = None
         self._grasp_force_n = 0.0
         self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=self.config.wrench_history_samples)
@@ -224,8 +229,15 @@ class ComplianceLoop:
         try:
             command = self.admittance.step(self.targets.world_T_virtual, self.targets.stiffness_world, wrench_world)
         except ControlInputError as error:
-            logger.warning("admittance input refused, holding the previous command: %s", error)
+            self.refused_admittance_ticks += 1
+            if self.refused_admittance_ticks == 1 or self.refused_admittance_ticks % REFUSAL_LOG_EVERY_TICKS == 0:
+                logger.warning("admittance input refused (%d ticks in a row), holding the previous command: %s",
+                               self.refused_admittance_ticks, error)
             command = self.admittance.world_T_command
+        else:
+            if self.refused_admittance_ticks:
+                logger.warning("admittance input accepted again after %d refused ticks", self.refused_admittance_ticks)
+            self.refused_admittance_ticks = 0
         self.backend.command_tcp_pose(command)
 
         if self._tick_index % self.config.grasp_period_ticks == 0:

@@ -135,3 +135,26 @@ def test_a_restarted_runner_holds_where_it_is_instead_of_finishing_the_old_ramp(
     runner.advance(1.0)
     assert backend.plant.world_T_body[0, 3] == pytest.approx(start_x, abs=1e-3)
     assert len(runner.loop.wrench_history()[0]) == 500  # one sample a tick since the restart, none from before
+
+
+def test_a_stretch_of_refused_admittance_inputs_is_logged_once_a_second_not_every_tick(caplog):
+    """Targets the admittance refuses (a NaN virtual target past the action checks): the arm holds, and the log
+    says so without 500 lines a second."""
+    backend = PointMassBackend(None, make_transform(translation=[0.0, 0.0, 0.0]))
+    loop = ComplianceLoop(backend)
+    runner = ControlRunner(loop, "lockstep")
+    runner.start()
+    good = _targets(0.0)
+    virtual = good.world_T_virtual.copy()
+    virtual[0, 3] = np.nan
+    runner.submit(dataclasses.replace(good, world_T_virtual=virtual))
+    with caplog.at_level("WARNING", logger="lerobot_umift.control.loop"):
+        runner.advance(2.4)  # 1200 ticks
+        assert loop.refused_admittance_ticks == 1200
+        runner.submit(good)
+        runner.advance(0.01)
+    refused = [r.getMessage() for r in caplog.records if "admittance input refused" in r.getMessage()]
+    assert [m.split("(")[1].split(" ")[0] for m in refused] == ["1", "500", "1000"]
+    assert any("accepted again after 1200 refused ticks" in r.getMessage() for r in caplog.records)
+    assert loop.refused_admittance_ticks == 0
+    assert backend.plant.world_T_body[0, 3] == pytest.approx(0.0, abs=1e-6)  # held throughout
