@@ -129,6 +129,8 @@ class AcpUmiftConfig(PreTrainedConfig):
             policy is built without a dataset (from a checkpoint it is loaded instead).
         dataset_fps: the frame rate of the training dataset, written at training (None: unknown); the
             horizon and executed steps are its frames, so ``umift deploy`` refuses another robot rate.
+        dataset_tasks: the training dataset's task strings, written at training; ``select_action``
+            warns once when it is asked for another task (a wiping policy evaluated on skewering).
         optimizer_lr, optimizer_weight_decay, optimizer_betas, scheduler_warmup_steps: AdamW and
             its cosine schedule (SPEC 6 public values).
         optimizer_backbone_lr: learning rate of the two image backbones. Unset, it is the public
@@ -199,6 +201,7 @@ class AcpUmiftConfig(PreTrainedConfig):
     k_max_n_per_m: float = K_MAX_N_PER_M
     fallback_position_range_m: float = 0.3
     dataset_fps: float | None = None
+    dataset_tasks: list[str] = field(default_factory=list)
 
     optimizer_lr: float = 3e-4
     optimizer_backbone_lr: float | None = None

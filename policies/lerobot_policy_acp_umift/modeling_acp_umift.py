@@ -616,6 +616,7 @@ class AcpUmiftPolicy(PreTrainedPolicy):
         self.model = AcpUmiftModel(config)
         if dataset_meta is not None:
             config.dataset_fps = float(dataset_meta.fps)
+            config.dataset_tasks = [str(task) for task in dataset_meta.tasks.index] if dataset_meta.tasks is not None else []
             columns = _read_dataset_columns(dataset_meta)
             if columns is not None:
                 low, high = relative_action_bounds(config, columns["action"], columns["state"], columns["episode"], columns["frame"])
@@ -631,7 +632,19 @@ class AcpUmiftPolicy(PreTrainedPolicy):
         # select_action refuses cameras of another size than the training images (the model would resize
         # them silently); a caller that means it (umift rollout --image-size) sets this.
         self.accepts_other_image_sizes = False
+        self._warned_of_task = False
         self.reset()
+
+    def _warn_of_another_task(self, tasks) -> None:
+        """Say once when the policy is asked for a task its training data did not hold."""
+        if self._warned_of_task or not self.config.dataset_tasks or not tasks:
+            return
+        asked = [tasks] if isinstance(tasks, str) else list(tasks)
+        others = sorted({task for task in asked if task and task not in self.config.dataset_tasks})
+        if others:
+            self._warned_of_task = True
+            logger.warning("acp_umift was trained on the task(s) %s and is asked for %s: is this the task it was trained for?",
+                           self.config.dataset_tasks, others)
 
     def set_action_bounds(self, low: np.ndarray, high: np.ndarray) -> None:
         """Min-max bounds of the model-space action (see ``MinMaxNormalizer.set_bounds``), for both weight sets."""
@@ -769,6 +782,7 @@ class AcpUmiftPolicy(PreTrainedPolicy):
             raise KeyError(f"acp_umift.select_action is missing observation keys {missing}")
         if not self.accepts_other_image_sizes:
             check_image_size(self.config, current[UF.RGB_KEY])
+        self._warn_of_another_task(batch.get("task"))
         window = current.get(UF.WRENCH_WINDOW_KEY)
         if window is not None and window.ndim == 2:
             current[UF.WRENCH_WINDOW_KEY] = window.unsqueeze(0)

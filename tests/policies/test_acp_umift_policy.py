@@ -186,6 +186,20 @@ def test_select_action_refuses_cameras_of_another_size_than_the_training_images(
     assert policy.select_action(larger).shape == (1, F.ACP_ACTION_DIM)
 
 
+def test_select_action_says_once_when_asked_for_a_task_it_was_not_trained_on(caplog):
+    policy = _policy()
+    policy.eval()
+    policy.config.dataset_tasks = ["Grasp the eraser and wipe the drawing off the whiteboard."]
+    observation = _observation(make_batch(batch_size=1))
+    with caplog.at_level("WARNING", logger="lerobot_policy_acp_umift.modeling_acp_umift"):
+        policy.select_action({**observation, "task": policy.config.dataset_tasks})
+        assert not caplog.records
+        for _ in range(3):
+            policy.select_action({**observation, "task": ["Skewer the zucchini."]})
+    warned = [r.getMessage() for r in caplog.records]
+    assert len(warned) == 1 and "is asked for ['Skewer the zucchini.']" in warned[0]
+
+
 def test_select_action_returns_the_chunk_in_order_and_in_absolute_poses():
     policy = _policy()
     policy.eval()

@@ -84,6 +84,7 @@ def test_lerobot_train_acp_writes_a_checkpoint_that_acts(datasets, acp_checkpoin
     assert policy.config.variant == "acp" and policy.config.vision_backbone == "resnet18"
     dataset_fps = LeRobotDataset("local/labelled", root=datasets / "labelled").meta.fps
     assert policy.config.dataset_fps == dataset_fps  # what umift deploy holds --robot.fps to
+    assert policy.config.dataset_tasks == list(LeRobotDataset("local/labelled", root=datasets / "labelled").meta.tasks.index)
     # Normalisation bounds come from the dataset's relative chunks: stiffness spans the label range.
     normalizer = policy.model.action_normalizer
     assert float(normalizer.low[18]) == pytest.approx(200.0, abs=1.0)
