@@ -67,24 +67,31 @@ def test_phone_clock_check_names_the_offset_flag():
         check_phone_clock("pose", 101.0, 100.0, settings)
 
 
+SESSION_START_S = 1_000.0
+GAP_S = (1.0, 3.5)  # no phone image in this stretch of the session (seconds after its start)
+
+
 @pytest.fixture(scope="module")
 def session_with_a_phone_gap(tmp_path_factory):
-    """Six seconds in which the phone sends no image from 1.0 to 1.8 s while the fingers stream on."""
-    session = synthetic_session(duration_s=6.0)
-    offset_s = session.rgb_times_s - session.wrench_times_s[0]
-    kept = (offset_s < 1.0) | (offset_s > 1.8)
+    """Six seconds in which the phone sends no image from 1.0 to 3.5 s while the fingers stream on."""
+    session = synthetic_session(duration_s=6.0, start_s=SESSION_START_S)
+    offset_s = session.rgb_times_s - SESSION_START_S
+    kept = (offset_s < GAP_S[0]) | (offset_s > GAP_S[1])
     session.rgb_times_s, session.rgb = session.rgb_times_s[kept], session.rgb[kept]
     return write_session(tmp_path_factory.mktemp("phone_gap") / "session", session)
 
 
 def capture_in_the_gap(session_dir, **settings):
-    device = HandheldDevice(HandheldSourceSettings(session=str(session_dir), image_height=24, image_width=32, replay_speed=4.0, **settings))
+    """A frame 0.7 s or more into the gap (the replay clock is the session's; a loaded machine may capture later,
+    still inside the 2.5 s gap)."""
+    device = HandheldDevice(HandheldSourceSettings(session=str(session_dir), image_height=24, image_width=32, **settings))
     device.connect()
     try:
-        start_s = device.now()
-        while device.now() - start_s < 1.65:
+        while device.now() - SESSION_START_S < GAP_S[0] + 0.7:
             time.sleep(0.01)
-        return device.capture()
+        frame = device.capture()
+        assert device.now() - SESSION_START_S < GAP_S[1], "captured after the gap: the machine stalled for seconds"
+        return frame
     finally:
         device.disconnect()
 
@@ -97,7 +104,7 @@ def test_a_silent_phone_stream_names_the_flag_that_raises_its_limit(session_with
     assert "the rgb stream has been silent for" in message and "(limit 0.5 s)" in message
     assert "--robot.phone_stale_after_s" in message
     # The same gap within a raised limit is a frame.
-    frame = capture_in_the_gap(session_with_a_phone_gap, phone_stale_after_s=1.0)
+    frame = capture_in_the_gap(session_with_a_phone_gap, phone_stale_after_s=GAP_S[1] - GAP_S[0] + 0.5)
     assert frame.rgb.shape == (24, 32, 3)
 
 
