@@ -2,7 +2,7 @@
 
 Prints median and p99 in microseconds (target: median <= 50 us, p99 <= 100 us on a 2-core
 machine; the tick budget is 2000 us). Also times the whole ComplianceLoop tick on the
-point-mass backend. Figures only, no pass/fail.
+point-mass backend, and one ramp update between policy steps. Figures only, no pass/fail.
 
     .venv/bin/python benchmarks/bench_control.py [--ticks 20000]
 """
@@ -20,7 +20,7 @@ from lerobot_umift.control.fingers import FingerGeometry, WrenchFusion
 from lerobot_umift.control.loop import ComplianceLoop
 from lerobot_umift.control.plant import SpringWall
 from lerobot_umift.control.safety import SafetyMonitor
-from lerobot_umift.control.targets import action_to_targets
+from lerobot_umift.control.targets import action_to_targets, blend_targets
 from lerobot_umift.geometry import make_transform, matrix_to_pose9
 
 
@@ -70,6 +70,22 @@ def bench_loop(ticks: int) -> tuple[float, float]:
     return percentiles_us(durations[ticks // 10 :])
 
 
+def bench_ramp_update(ticks: int) -> tuple[float, float]:
+    """One ramp update between two policy steps (``blend_targets``: reference, stiffness and spring force as a pair),
+    which the runner does every tick (the sim env every 5th) during a step."""
+    reference = np.eye(4)
+    start = action_to_targets(np.concatenate([matrix_to_pose9(reference), matrix_to_pose9(make_transform(translation=[0, 0, -0.04])), [200.0, 0.04, 5.0]]))
+    end = action_to_targets(np.concatenate([matrix_to_pose9(make_transform(translation=[0.01, 0, 0])),
+                                            matrix_to_pose9(make_transform(translation=[0.01, 0, -0.02])), [400.0, 0.04, 5.0]]))
+    durations = []
+    for i in range(ticks):
+        alpha = (i % 50 + 1) / 50
+        begin = time.perf_counter()
+        blend_targets(start, end, alpha)
+        durations.append(time.perf_counter() - begin)
+    return percentiles_us(durations[ticks // 10 :])
+
+
 def main() -> None:
     """Print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -80,6 +96,9 @@ def main() -> None:
           f"(target <= 50 / <= 100 us; budget 2000 us -> {2000 / median:.0f}x headroom at the median)")
     median, p99 = bench_loop(args.ticks)
     print(f"ComplianceLoop.tick on the point-mass backend:   median {median:.1f} us, p99 {p99:.1f} us")
+    ramp_median, ramp_p99 = bench_ramp_update(args.ticks)
+    print(f"ramp update between policy steps (blend_targets): median {ramp_median:.1f} us, p99 {ramp_p99:.1f} us "
+          f"({ramp_median / median:.2f}x a loop tick)")
 
 
 if __name__ == "__main__":
