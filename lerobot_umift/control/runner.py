@@ -14,7 +14,6 @@ from __future__ import annotations
 import logging
 import threading
 
-
 from lerobot_umift.background import BackgroundLoop
 from lerobot_umift.control.loop import ComplianceLoop, TickReport
 from lerobot_umift.control.rate import RateLimiter
