@@ -75,3 +75,19 @@ def test_a_robot_rate_other_than_the_training_frames_is_refused(tiny_policy_dir,
         check_policy_fits_robot(policy, UmiFtConfig(fps=20, **size))
     policy.dataset_fps = None  # a checkpoint written before the rate was recorded: not checked
     check_policy_fits_robot(policy, UmiFtConfig(fps=20, **size))
+
+
+def test_a_dp_trained_on_the_position_action_is_deployed_in_acp_mode(tiny_policy_dir, tiny_policy_image):
+    """select_action returns the 21-D action for every variant: a 10-D-trained DP runs with action_mode=acp."""
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.configs.types import FeatureType, PolicyFeature
+    from lerobot_robot_umift import UmiFtConfig
+    from lerobot_robot_umift.deploy import PolicyRobotMismatch, check_policy_fits_robot
+
+    policy = PreTrainedConfig.from_pretrained(tiny_policy_dir)
+    policy.variant = "dp"
+    policy.output_features = {"action": PolicyFeature(FeatureType.ACTION, (10,))}
+    size = {"image_height": tiny_policy_image, "image_width": tiny_policy_image}
+    check_policy_fits_robot(policy, UmiFtConfig(action_mode="acp", **size))
+    with pytest.raises(PolicyRobotMismatch, match="pass --robot.action_mode=acp"):
+        check_policy_fits_robot(policy, UmiFtConfig(action_mode="position", **size))

@@ -25,7 +25,8 @@ class UmiFtConfig(RobotConfig):
     Args:
         backend: ``sim`` (MuJoCo, the tasks of ``gym_umift``) or ``real`` (ur_rtde + WSG50 + CoinFT).
         action_mode: ``acp`` (21-D: reference, virtual target, stiffness, width, grasp force) or
-            ``position`` (10-D pose9 + width, stiff: the DP baseline).
+            ``position`` (10-D pose9 + width, stiff: for a policy that acts with a position action; every
+            acp_umift variant, its DP baseline included, acts with the 21-D ACP action).
         fps: policy rate; each action is ramped in over one period by the 500 Hz loop.
         image_height, image_width: wrist camera frame size (match the training dataset).
         control_mode: ``lockstep`` (sim only: each action runs exactly 1/fps of sim time) or

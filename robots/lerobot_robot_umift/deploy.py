@@ -96,11 +96,13 @@ def check_policy_fits_robot(policy_config, robot_config) -> None:
     from lerobot_umift.features import ACP_ACTION_DIM, POSITION_ACTION_DIM, RGB_KEY
 
     action = policy_config.output_features.get("action")
+    # Every acp_umift variant acts with the 21-D ACP action, a DP trained on the 10-D position action too.
+    acts_with = ACP_ACTION_DIM if policy_config.type == "acp_umift" else action.shape[-1] if action is not None else None
     robot_action_dim = ACP_ACTION_DIM if robot_config.action_mode == "acp" else POSITION_ACTION_DIM
-    if action is not None and action.shape[-1] != robot_action_dim:
-        mode = "acp" if action.shape[-1] == ACP_ACTION_DIM else "position"
+    if acts_with is not None and acts_with != robot_action_dim:
+        mode = "acp" if acts_with == ACP_ACTION_DIM else "position"
         raise PolicyRobotMismatch(
-            f"the policy acts with a {action.shape[-1]}-D action and --robot.action_mode={robot_config.action_mode} takes "
+            f"the policy acts with a {acts_with}-D action and --robot.action_mode={robot_config.action_mode} takes "
             f"{robot_action_dim}: pass --robot.action_mode={mode} (every acp_umift variant, DP included, acts with the "
             f"21-D ACP action; a DP's virtual target is its reference)"
         )
