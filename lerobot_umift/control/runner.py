@@ -38,6 +38,9 @@ class ControlRunner:
         self.loop = loop
         self.mode = mode
         self.rate = RateLimiter(loop.config.admittance.dt_s) if pace_wall_clock else None
+        # A backend whose wait only sleeps (the real arm's rate limiter) waits outside the tick lock, so a
+        # reader of its state is not held for the sleep; a simulator's wait steps the physics, inside it.
+        self._waits_by_sleeping = bool(getattr(loop.backend, "waits_by_sleeping", False))
         self._lock = threading.Lock()
         # Held for each tick's work (and its wait, unless the backend waits by sleeping): a reader of the
         # backend's state (a simulated camera rendering the same physics data) takes it to see a consistent
@@ -119,15 +122,12 @@ class ControlRunner:
             self._ramp = (start, targets, ticks, done) if done < ticks else None
 
     def _tick(self) -> TickReport:
-        # A backend whose wait only sleeps (the real arm's rate limiter) waits outside the tick lock, so a
-        # reader of its state is not held for the sleep; a simulator's wait steps the physics, inside it.
-        waits_by_sleeping = getattr(self.loop.backend, "waits_by_sleeping", False)
         with self.tick_lock:
             self._apply_targets()
             commanded = self.loop.command_tick()
-            if not waits_by_sleeping:
+            if not self._waits_by_sleeping:
                 report = self.loop.await_next_tick(commanded)
-        if waits_by_sleeping:
+        if self._waits_by_sleeping:
             report = self.loop.await_next_tick(commanded)
         with self._lock:
             self._latest = report
