@@ -46,6 +46,16 @@ class ConversionError(ValueError):
     """The source cannot be converted; the message names the fix."""
 
 
+class RootExistsError(ValueError):
+    """A dataset ``--root`` that already exists: a dataset is never overwritten."""
+
+
+def check_new_root(root: str | Path) -> None:
+    """Refuse a dataset folder that already exists."""
+    if Path(root).exists():
+        raise RootExistsError(f"--root {root} already exists: choose a new folder (a dataset is never overwritten)")
+
+
 @dataclass(frozen=True)
 class ConvertConfig:
     """How to convert.
@@ -92,8 +102,7 @@ class ConvertConfig:
             raise ValueError(f"repo_id must look like <user>/<name>, got {self.repo_id!r}")
         if self.fps <= 0 or self.image_height <= 0 or self.image_width <= 0:
             raise ValueError("fps, image_height and image_width must be positive")
-        if Path(self.root).exists():
-            raise ValueError(f"--root {self.root} already exists: choose a new folder (a dataset is never overwritten)")
+        check_new_root(self.root)
 
 
 @dataclass

@@ -50,8 +50,7 @@ class SimRecordArgumentError(ValueError):
 def check_sim_record_arguments(task: str, scenario: str | None, episodes: int, root, image_size: int, seed: int,
                                max_attempts_per_episode: int) -> None:
     """Refuse, naming the flag, what would fail part-way (or write a folder that later commands refuse)."""
-    from pathlib import Path
-
+    from lerobot_umift.data.converter import check_new_root
     from lerobot_umift.sim.tasks.base import task_class
 
     for flag, value, least in (("--episodes", episodes, 1), ("--image-size", image_size, 1), ("--seed", seed, 0),
@@ -59,8 +58,7 @@ def check_sim_record_arguments(task: str, scenario: str | None, episodes: int, r
         if value < least:
             raise SimRecordArgumentError(f"{flag} must be at least {least}, got {value}")
     task_class(task)(scenario)  # an unknown task or scenario names the valid ones
-    if Path(root).exists():
-        raise SimRecordArgumentError(f"--root {root} already exists: choose a new folder (a dataset is never overwritten)")
+    check_new_root(root)
 
 
 class ExpertGaveUpError(RuntimeError):
@@ -296,6 +294,7 @@ def episode_scenes(scene: str | list[str] | None, episodes: int) -> list[str | N
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``umift sim-record``."""
     from lerobot_umift.sim.experts.noise import ExecutionNoiseConfig
+    from lerobot_umift.data.converter import RootExistsError
     from lerobot_umift.sim.experts.settings import ExpertSettingError, parse_settings
     from lerobot_umift.sim.scenes_wild import UnknownSceneError
     from lerobot_umift.sim.tasks.base import UnknownNameError
@@ -310,7 +309,7 @@ def run(args: argparse.Namespace) -> int:
                                                  sigma_yaw_rad=math.radians(args.execution_noise_deg)),
             expert_settings=parse_settings(args.expert_setting),
         )
-    except (ExpertSettingError, SimRecordArgumentError, UnknownNameError, UnknownSceneError) as error:
+    except (ExpertSettingError, SimRecordArgumentError, RootExistsError, UnknownNameError, UnknownSceneError) as error:
         print(f"umift sim-record: {error}", file=sys.stderr)
         return 2
     except ExpertGaveUpError as error:

@@ -129,3 +129,13 @@ def test_expert_settings_reach_the_expert_and_a_wrong_name_records_nothing(tmp_p
     assert rc == 2
     assert "has no setting align_frist; its settings are:" in capsys.readouterr().err
     assert not root.exists()
+
+
+def test_an_existing_root_is_one_line_and_left_as_it_was(tmp_path, capsys):
+    root = tmp_path / "kept"
+    root.mkdir()
+    (root / "mine.txt").write_text("kept")
+    assert umift(["sim-record", "--repo-id", "local/x", "--root", str(root)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("umift sim-record: ") and "already exists: choose a new folder" in err and "Traceback" not in err
+    assert [p.name for p in root.iterdir()] == ["mine.txt"]
