@@ -212,12 +212,19 @@ class UmiftEnv(gym.Env):
     def _targets_from_action(self, action) -> ControlTargets:
         values = np.asarray(action, dtype=float)
         if self.action_mode == "position":
+            if values.shape == (ACP_ACTION_DIM,):
+                raise InvalidActionError(
+                    f"this env takes the {POSITION_ACTION_DIM}-D position action (action_mode='position') and was given a "
+                    f"{ACP_ACTION_DIM}-D ACP action, which every acp_umift policy acts with, DP included: make the env "
+                    "with action_mode='acp' (lerobot-eval: drop --env.action_mode=position)"
+                )
             if values.shape != (POSITION_ACTION_DIM,):
                 raise InvalidActionError(f"position action must have shape ({POSITION_ACTION_DIM},), got {values.shape}")
             return position_action_to_targets(values)
         if values.shape != (ACP_ACTION_DIM,):
             raise InvalidActionError(
-                f"ACP action must have shape ({ACP_ACTION_DIM},), got {values.shape}; pass action_mode='position' for 10-D actions"
+                f"ACP action must have shape ({ACP_ACTION_DIM},), got {values.shape}; a {POSITION_ACTION_DIM}-D position "
+                "action needs action_mode='position' (lerobot-eval: --env.action_mode=position)"
             )
         targets = action_to_targets(values, clamp_stiffness=True)
         if targets.stiffness_clamped:

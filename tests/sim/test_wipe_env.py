@@ -236,6 +236,8 @@ def test_bad_actions_raise_and_stiffness_is_clamped_and_counted(wipe_env):
         wipe_env.step(np.where(np.arange(21) == 3, np.nan, action))
     with pytest.raises(InvalidActionError, match="shape"):
         wipe_env.step(action[:20])
+    with pytest.raises(InvalidActionError, match="needs action_mode='position' \\(lerobot-eval: --env.action_mode=position\\)"):
+        wipe_env.step(action[:10])
     stiff = action.copy()
     stiff[ACP_ACTION_SLICES["stiffness"]] = 50_000.0
     _, _, terminated, _, info = wipe_env.step(stiff)
@@ -253,8 +255,11 @@ def test_position_action_mode_tracks_the_pose():
         _, _, _, _, info = env.step(np.append(matrix_to_pose9(target), 0.06))
     assert np.linalg.norm(env.backend.tcp_pose()[:3, 3] - target[:3, 3]) < 2e-3
     assert env.backend.gripper_width_m() == pytest.approx(0.06, abs=3e-3)
-    with pytest.raises(InvalidActionError, match="10"):
+    # A policy acting with the 21-D ACP action (every acp_umift checkpoint, DP included) is told to drop the flag.
+    with pytest.raises(InvalidActionError, match="drop --env.action_mode=position"):
         env.step(np.zeros(21))
+    with pytest.raises(InvalidActionError, match=r"shape \(10,\), got \(9,\)"):
+        env.step(np.zeros(9))
     env.close()
 
 
