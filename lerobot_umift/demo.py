@@ -3,8 +3,9 @@
 record (scripted compliant expert, handheld-format dataset) -> label (ACP stiffness and virtual
 targets, SPEC 5) -> train (``lerobot-train --policy.type=acp_umift``, small CPU config) -> evaluate
 (``lerobot-eval --env.type=umift``) -> a force trace of one rollout and the report. Every stage runs
-the real command a user would, and is skipped when its output already exists (delete the work
-folder, or a stage's folder, to redo it).
+the real command a user would, and is skipped when it has finished before with the same settings
+(``lerobot_umift.stages``): an interrupted stage is made again, and a work folder made with other
+settings is refused (use another ``--workdir``, or delete it).
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+
+from lerobot_umift.stages import CHECK_FINISHED, StageSettingsError, check_stage, finish_stage
 
 TASK = "WhiteboardWipe-v0"
 
@@ -131,24 +134,32 @@ def run_demo(
     train_dir, eval_dir = workdir / "train", workdir / "eval" / TASK / "acp" / "normal"
     timings: dict[str, float] = {}
 
+    # Each stage's settings, chained: a stage made again (other settings, an interrupted run) makes the later ones again.
+    record_settings = f"task={TASK} scenario=normal episodes={episodes} seed={seed} image_size={image_size}"
+    label_settings = f"{record_settings} | label defaults"
+    train_settings = f"{label_settings} | steps={train_steps} batch={batch_size} {' '.join(policy_flags(image_size, train_steps))}"
+    eval_settings = f"{train_settings} | eval episodes={eval_episodes} seed={seed + 1000} max_steps={eval_max_steps}"
+
     started = time.monotonic()
-    if not (raw / "meta" / "info.json").exists():
+    if check_stage(raw, record_settings) != CHECK_FINISHED:
         print(f"[1/5] recording {episodes} expert demonstrations of {TASK} ...", flush=True)
         with _output_to(workdir / "logs" / "record.log"):
             summary, _ = sim_record(TASK, "normal", episodes, "local/umift_demo_raw", str(raw), image_size=image_size, seed=seed, progress=False)
         print("      " + "; ".join(summary.lines()[:3]))
+        finish_stage(raw, record_settings)
     timings["record"] = time.monotonic() - started
 
     started = time.monotonic()
-    if not (labelled / "meta" / "info.json").exists():
+    if check_stage(labelled, label_settings) != CHECK_FINISHED:
         print("[2/5] labelling (ACP stiffness, virtual targets, grasp force) ...", flush=True)
         with _output_to(workdir / "logs" / "label.log"):
             label_dataset("local/umift_demo_raw", raw, "local/umift_demo", labelled)
+        finish_stage(labelled, label_settings)
     timings["label"] = time.monotonic() - started
 
     started = time.monotonic()
     checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
-    if not checkpoint.exists():
+    if check_stage(train_dir, train_settings) != CHECK_FINISHED:
         print(f"[3/5] training a small ACP for {train_steps} steps (batch {batch_size}) ...", flush=True)
         _run(
             [
@@ -161,10 +172,11 @@ def run_demo(
             workdir / "logs" / "train.log",
             CPU_TRAIN_ENV,
         )
+        finish_stage(train_dir, train_settings)
     timings["train"] = time.monotonic() - started
 
     started = time.monotonic()
-    if not (eval_dir / "eval_info.json").exists():
+    if check_stage(eval_dir, eval_settings) != CHECK_FINISHED:
         print(f"[4/5] evaluating on {eval_episodes} episodes with lerobot-eval ...", flush=True)
         _run(
             [
@@ -177,6 +189,7 @@ def run_demo(
             workdir / "logs" / "eval.log",
         )
         write_run_info(eval_dir, "acp", TASK, "normal")
+        finish_stage(eval_dir, eval_settings)
     timings["eval"] = time.monotonic() - started
 
     started = time.monotonic()
@@ -208,10 +221,14 @@ def run(args: argparse.Namespace) -> int:
         print("\n".join(policy_flags(args.image_size)))
         return 0
     started = time.monotonic()
-    result = run_demo(
-        Path(args.workdir), args.episodes, args.train_steps, args.batch_size, args.eval_episodes, args.image_size, args.seed,
-        args.eval_max_steps,
-    )
+    try:
+        result = run_demo(
+            Path(args.workdir), args.episodes, args.train_steps, args.batch_size, args.eval_episodes, args.image_size,
+            args.seed, args.eval_max_steps,
+        )
+    except StageSettingsError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     print()
     print(f"ACP on {TASK} [normal] after {args.train_steps} CPU training steps: "
           f"success {result['success_rate_pct']:.0f} % of {result['episodes']} episodes")

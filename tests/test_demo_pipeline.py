@@ -9,11 +9,16 @@ from lerobot_umift.cli import main as umift
 
 def test_demo_pipeline_at_toy_scale(tmp_path, hf_home, capsys):
     workdir = tmp_path / "demo"
+    interrupted = workdir / "data" / "wipe_raw" / "meta"
+    interrupted.mkdir(parents=True)
+    (interrupted / "info.json").write_text("{}")  # what a recording stopped after its first episode leaves
     args = ["demo", "--workdir", str(workdir), "--episodes", "2", "--train-steps", "2", "--batch-size", "2",
             "--eval-episodes", "1", "--eval-max-steps", "6", "--image-size", "32"]
     assert umift(args) == 0
-    out = capsys.readouterr().out
+    captured = capsys.readouterr()
+    out = captured.out
     assert "success" in out and "eval video:" in out
+    assert "[1/5] recording 2 expert demonstrations" in out and "left unfinished by an earlier run" in captured.err
 
     eval_dir = workdir / "eval" / "WhiteboardWipe-v0" / "acp" / "normal"
     info = json.loads((eval_dir / "eval_info.json").read_text())
@@ -27,6 +32,12 @@ def test_demo_pipeline_at_toy_scale(tmp_path, hf_home, capsys):
     # A second run finds every stage done and only rebuilds the report.
     assert umift(args) == 0
     assert "[1/5]" not in capsys.readouterr().out
+    # Other settings in the same work folder are refused, naming both, and nothing is lost.
+    other = list(args)
+    other[other.index("--episodes") + 1] = "3"
+    assert umift(other) == 2
+    assert "made with: task=WhiteboardWipe-v0 scenario=normal episodes=2" in capsys.readouterr().err
+    assert (eval_dir / "eval_info.json").exists()
 
 
 def test_umift_deploy_runs_the_trained_policy_on_the_sim_robot(tmp_path, hf_home, capsys):

@@ -109,13 +109,24 @@ def layout_of(folder: Path) -> tuple[str, str, str]:
     return task, variant, scenario
 
 
+def _read_json(path: Path, fix: str) -> dict:
+    """A JSON object from ``path``; a cut-off or foreign file is a :class:`ReportError` naming it and the fix."""
+    try:
+        value = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise ReportError(f"{path} is not valid JSON ({error.msg} at line {error.lineno}): {fix}") from None
+    if not isinstance(value, dict):
+        raise ReportError(f"{path} holds a JSON {type(value).__name__}, not an object: {fix}")
+    return value
+
+
 def read_run(folder: str | Path) -> EvalRun:
     """Read one run folder."""
     folder = Path(folder)
     info_path = folder / "eval_info.json"
     if not info_path.exists():
         raise ReportError(f"{folder} has no eval_info.json: pass folders written by lerobot-eval --output_dir=...")
-    info = json.loads(info_path.read_text())
+    info = _read_json(info_path, "is it a finished lerobot-eval run? Evaluate again with lerobot-eval --output_dir=...")
     overall = info.get("overall", info.get("aggregated", {}))
     episodes = overall.get("n_episodes", len(info.get("per_episode") or []) or None)  # older LeRobot: no count
     if episodes is None or "pc_success" not in overall:
@@ -128,7 +139,7 @@ def read_run(folder: str | Path) -> EvalRun:
     label_path = folder / "umift_run.json"
     scene = training_data = LAB
     if label_path.exists():
-        label = json.loads(label_path.read_text())
+        label = _read_json(label_path, "write it again with evaluation.report.write_run_info")
         missing = [key for key in ("policy", "task", "scenario") if key not in label]
         if missing:
             raise ReportError(f"{label_path} lacks {missing}: write it with evaluation.report.write_run_info")

@@ -181,3 +181,15 @@ def test_the_paper_figure_stands_beside_the_held_out_scene_only(tmp_path):
     _, markdown = write_report([tmp_path / "wild"], tmp_path / "report")
     row = next(line for line in markdown.splitlines() if line.startswith("| ACP | in-the-wild"))
     assert row == "| ACP | in-the-wild | 4/5 | 2/5 | 20/20 |"  # was "20/20, 20/20": the training scene's column too
+
+
+def test_a_cut_off_eval_info_or_label_is_named_with_its_fix(tmp_path):
+    folder = _eval_output(tmp_path / "eval" / "SkewerZucchini-v0" / "acp" / "normal", 1, 5)
+    whole = (folder / "eval_info.json").read_text()
+    (folder / "eval_info.json").write_text(whole[: len(whole) // 2])  # an evaluation killed while writing it
+    with pytest.raises(ReportError, match=r"eval_info.json is not valid JSON .* Evaluate again with lerobot-eval"):
+        find_runs([tmp_path / "eval"])
+    (folder / "eval_info.json").write_text(whole)
+    (folder / "umift_run.json").write_text("[1, 2]")
+    with pytest.raises(ReportError, match=r"umift_run.json holds a JSON list, not an object: write it again"):
+        find_runs([tmp_path / "eval"])

@@ -1,0 +1,75 @@
+"""examples/reproduce_sim.sh: its knobs are checked before anything runs, and a work folder is never mixed."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPT = REPO / "examples" / "reproduce_sim.sh"
+TOY = {"TASKS": "WhiteboardWipe-v0", "EPISODES": "2", "STEPS": "2", "EVAL_EPISODES": "5", "WILD": "0", "JOBS": "2"}
+
+
+def _run(work: Path, results: Path, **knobs: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, **TOY, "WORK": str(work), "RESULTS": str(results), **knobs}
+    return subprocess.run(["bash", str(SCRIPT)], env=env, capture_output=True, text=True, timeout=3000)
+
+
+@pytest.mark.parametrize(
+    ("knob", "value", "message"),
+    [
+        ("EVAL_EPISODES", "3", "EVAL_EPISODES must be a whole number of at least 5, got '3'"),
+        ("STEPS", "0", "STEPS must be a whole number of at least 1"),
+        ("STEPS", "1k", "got '1k'"),
+        ("TASKS", "WhiteboardWipe-v0 Foo-v0", "unknown task 'Foo-v0' in TASKS"),
+        ("TASKS", " ", "TASKS is empty"),
+        ("WILD", "true", "WILD must be 1 (run the in-the-wild study) or 0 (skip it)"),
+        ("JOBS", "0", "JOBS must be a whole number of at least 1"),
+        ("EXECUTION_NOISE_DEG", "five", "EXECUTION_NOISE_DEG must be a number of at least 0"),
+    ],
+)
+def test_a_bad_knob_is_refused_before_anything_is_written(tmp_path, knob, value, message):
+    result = _run(tmp_path / "work", tmp_path / "results.md", **{knob: value})
+    assert result.returncode == 2, result.stderr
+    assert message in result.stderr
+    assert not (tmp_path / "work").exists()
+
+
+def test_a_work_folder_made_with_other_settings_is_refused_and_kept(tmp_path):
+    work = tmp_path / "work"
+    raw = work / "data" / "WhiteboardWipe-v0" / "raw"
+    (raw / "meta").mkdir(parents=True)
+    (raw / "meta" / "info.json").write_text("{}")
+    made_with = "task=WhiteboardWipe-v0 episodes=40 scene=lab seed=0 execution_noise_mm=0 execution_noise_deg=0"
+    (raw.parent / "raw.done").write_text(made_with + "\n")
+    result = _run(work, tmp_path / "results.md")
+    assert result.returncode == 2
+    assert f"made with: {made_with}" in result.stderr and "this run:  task=WhiteboardWipe-v0 episodes=2 " in result.stderr
+    assert (raw / "meta" / "info.json").exists() and not (work / "train").exists()
+
+
+@pytest.mark.slow
+def test_toy_run_remakes_an_interrupted_recording_resumes_as_a_no_op_and_refuses_other_steps(tmp_path):
+    work, results = tmp_path / "work", tmp_path / "results.md"
+    interrupted = work / "data" / "WhiteboardWipe-v0" / "raw" / "meta"
+    interrupted.mkdir(parents=True)
+    (interrupted / "info.json").write_text("{}")  # what a recording stopped after its first episode leaves
+    first = _run(work, results)
+    assert first.returncode == 0, first.stderr[-4000:]
+    assert "left unfinished by an earlier run" in first.stderr
+    page = results.read_text()
+    assert "| ACP |" in page and "| DP w/ F |" in page and "| DP |" in page and "Paper overall" in page
+    assert 'TASKS="WhiteboardWipe-v0" EPISODES=2 WILD=0' in page and "lerobot-train --policy.type=acp_umift" in page
+    assert page.count("lerobot-eval --policy.path=") == 15  # 3 policies x 5 scenarios
+    commands = (work / "commands.txt").read_text()
+
+    again = _run(work, results)
+    assert again.returncode == 0, again.stderr[-4000:]
+    assert (work / "commands.txt").read_text() == commands  # nothing ran again
+
+    other = _run(work, results, STEPS="3")
+    assert other.returncode == 2 and "made with other settings" in other.stderr
+    assert (work / "train" / "WhiteboardWipe-v0" / "acp" / "checkpoints").exists()
