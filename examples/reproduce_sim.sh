@@ -9,8 +9,8 @@
 #
 # Resumable: each stage marks its output finished with the settings that made it (`<output>.done`,
 # lerobot_umift/stages.py). A rerun skips what is finished, makes again what an interrupted run left
-# unfinished, resumes an interrupted training from its last checkpoint, and refuses a work folder whose
-# finished outputs were made with other settings (use another WORK). Every knob is checked before anything runs.
+# unfinished, resumes an interrupted training from its last checkpoint, and refuses a work folder made with
+# other settings (WORK/settings.txt; use another WORK). Every knob is checked before anything runs.
 #
 # Knobs (environment variables; defaults in brackets):
 #   TASKS      the tasks [all three: WhiteboardWipe-v0 SkewerZucchini-v0 BulbInsertion-v0]
@@ -81,7 +81,19 @@ export WANDB_MODE=disabled
 # Offline by default only where nothing is downloaded: the CPU configuration's backbones start from random
 # weights; the paper size's pretrained CLIP comes from the Hub at its first run.
 if [[ " ${POLICY_SIZE[*]} " == *" --policy.pretrained_backbone=false "* ]]; then export HF_HUB_OFFLINE=${HF_HUB_OFFLINE:-1}; fi
+# One work folder, one set of settings: the page's header states them for every table in it.
+RUN_SETTINGS="EPISODES=${EPISODES:-} STEPS=$STEPS BATCH=$BATCH SEED=$SEED EVAL_EPISODES=$EVAL_EPISODES"
+RUN_SETTINGS+=" EXECUTION_NOISE_MM=$EXECUTION_NOISE_MM EXECUTION_NOISE_DEG=$EXECUTION_NOISE_DEG DEVICE=$DEVICE"
+if [ -f "$WORK/settings.txt" ]; then
+  [ "$(cat "$WORK/settings.txt")" = "$RUN_SETTINGS" ] || die "WORK=$WORK was made with other settings:
+  made with: $(cat "$WORK/settings.txt")
+  this run:  $RUN_SETTINGS
+rerun with the settings it was made with to go on with it, or point WORK at a new folder"
+elif [ -n "$(ls -A "$WORK" 2>/dev/null)" ]; then
+  die "WORK=$WORK holds files but no settings.txt (another folder, or a run from before reproduce_sim.sh kept its settings): point WORK at a new folder"
+fi
 mkdir -p "$WORK"
+echo "$RUN_SETTINGS" > "$WORK/settings.txt"
 TIMINGS=$WORK/timings.tsv
 COMMANDS=$WORK/commands.txt
 INVOCATION="TASKS=\"$TASKS\" EPISODES=${EPISODES:-} WILD=$WILD WILD_EPISODES=${WILD_EPISODES:-} STEPS=$STEPS BATCH=$BATCH SAVE_FREQ=$SAVE_FREQ"

@@ -38,16 +38,48 @@ def test_a_bad_knob_is_refused_before_anything_is_written(tmp_path, knob, value,
     assert not (tmp_path / "work").exists()
 
 
-def test_a_work_folder_made_with_other_settings_is_refused_and_kept(tmp_path):
-    work = tmp_path / "work"
+def _settings(**knobs: str) -> str:
+    """WORK/settings.txt as the script writes it on a CPU."""
+    k = {**TOY, "SEED": "0", "BATCH": "16", "EXECUTION_NOISE_MM": "0", "EXECUTION_NOISE_DEG": "0", **knobs}
+    return (f"EPISODES={k['EPISODES']} STEPS={k['STEPS']} BATCH={k['BATCH']} SEED={k['SEED']} "
+            f"EVAL_EPISODES={k['EVAL_EPISODES']} EXECUTION_NOISE_MM={k['EXECUTION_NOISE_MM']} "
+            f"EXECUTION_NOISE_DEG={k['EXECUTION_NOISE_DEG']} DEVICE=cpu")
+
+
+def _finished_recording(work: Path, episodes: int) -> Path:
     raw = work / "data" / "WhiteboardWipe-v0" / "raw"
     (raw / "meta").mkdir(parents=True)
     (raw / "meta" / "info.json").write_text("{}")
-    made_with = "task=WhiteboardWipe-v0 episodes=40 scene=lab seed=0 execution_noise_mm=0 execution_noise_deg=0"
+    made_with = f"task=WhiteboardWipe-v0 episodes={episodes} scene=lab seed=0 execution_noise_mm=0 execution_noise_deg=0"
     (raw.parent / "raw.done").write_text(made_with + "\n")
+    return raw
+
+
+def test_a_work_folder_made_with_other_settings_is_refused_up_front_and_kept(tmp_path):
+    work = tmp_path / "work"
+    raw = _finished_recording(work, 40)
+    (work / "settings.txt").write_text(_settings(EPISODES="40", STEPS="3000") + "\n")
     result = _run(work, tmp_path / "results.md")
     assert result.returncode == 2
-    assert f"made with: {made_with}" in result.stderr and "this run:  task=WhiteboardWipe-v0 episodes=2 " in result.stderr
+    assert "was made with other settings" in result.stderr
+    assert "made with: EPISODES=40 STEPS=3000 " in result.stderr and "this run:  EPISODES=2 STEPS=2 " in result.stderr
+    assert (raw / "meta" / "info.json").exists() and not (work / "train").exists()
+    # A folder with outputs but no settings (another tool's, or older) is refused as well.
+    (work / "settings.txt").unlink()
+    unknown = _run(work, tmp_path / "results.md")
+    assert unknown.returncode == 2 and "holds files but no settings.txt" in unknown.stderr
+    assert (raw / "meta" / "info.json").exists()
+
+
+def test_a_stage_finished_with_other_settings_is_refused_naming_both(tmp_path):
+    """The stage markers catch what the folder's settings do not hold (here a recording's episode count)."""
+    work = tmp_path / "work"
+    raw = _finished_recording(work, 40)
+    (work / "settings.txt").write_text(_settings() + "\n")
+    result = _run(work, tmp_path / "results.md")
+    assert result.returncode == 2, result.stderr
+    assert "made with: task=WhiteboardWipe-v0 episodes=40 " in result.stderr
+    assert "this run:  task=WhiteboardWipe-v0 episodes=2 " in result.stderr
     assert (raw / "meta" / "info.json").exists() and not (work / "train").exists()
 
 
@@ -57,6 +89,7 @@ def test_toy_run_remakes_an_interrupted_recording_resumes_as_a_no_op_and_refuses
     interrupted = work / "data" / "WhiteboardWipe-v0" / "raw" / "meta"
     interrupted.mkdir(parents=True)
     (interrupted / "info.json").write_text("{}")  # what a recording stopped after its first episode leaves
+    (work / "settings.txt").write_text(_settings() + "\n")  # written by the run that was stopped
     first = _run(work, results)
     assert first.returncode == 0, first.stderr[-4000:]
     assert "left unfinished by an earlier run" in first.stderr
