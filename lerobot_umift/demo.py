@@ -134,7 +134,7 @@ def run_demo(
     train_dir, eval_dir = workdir / "train", workdir / "eval" / TASK / "acp" / "normal"
     timings: dict[str, float] = {}
 
-    # Each stage's settings, chained: a stage made again (other settings, an interrupted run) makes the later ones again.
+    # Each stage's settings include the earlier stages': a later output made from other inputs is refused, not reused.
     record_settings = f"task={TASK} scenario=normal episodes={episodes} seed={seed} image_size={image_size}"
     label_settings = f"{record_settings} | label defaults"
     train_settings = f"{label_settings} | steps={train_steps} batch={batch_size} {' '.join(policy_flags(image_size, train_steps))}"
