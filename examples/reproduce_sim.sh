@@ -62,8 +62,8 @@ EXECUTION_NOISE_DEG=${EXECUTION_NOISE_DEG:-0}
 for knob in EXECUTION_NOISE_MM EXECUTION_NOISE_DEG; do
   [[ ${!knob} =~ ^[0-9]+([.][0-9]+)?$ ]] || die "$knob must be a number of at least 0, got '${!knob}'"
 done
-WORK=$(absolute "${WORK:-outputs/reproduce}")
-RESULTS=$(absolute "${RESULTS:-docs/results.md}")
+WORK=$( [ -n "${WORK:-}" ] && absolute "$WORK" || echo "$PWD/outputs/reproduce" )
+RESULTS=$( [ -n "${RESULTS:-}" ] && absolute "$RESULTS" || echo "$PWD/docs/results.md" )
 
 if $BIN/python -c 'import torch, sys; sys.exit(0 if torch.cuda.is_available() else 1)'; then
   DEVICE=cuda; STEPS=${STEPS:-60000}; BATCH=${BATCH:-128}; WORKERS=8; POLICY_SIZE=()
@@ -81,6 +81,8 @@ export WANDB_MODE=disabled
 # Offline by default only where nothing is downloaded: the CPU configuration's backbones start from random
 # weights; the paper size's pretrained CLIP comes from the Hub at its first run.
 if [[ " ${POLICY_SIZE[*]} " == *" --policy.pretrained_backbone=false "* ]]; then export HF_HUB_OFFLINE=${HF_HUB_OFFLINE:-1}; fi
+echo "reproduce_sim.sh on $DEVICE: tasks $TASKS; ${EPISODES:-the paper counts of} demonstrations; $STEPS steps at batch $BATCH;" \
+     "$EVAL_EPISODES episodes per scenario; in the wild: $WILD; outputs in $WORK; page $RESULTS"
 # One work folder, one set of settings: the page's header states them for every table in it.
 RUN_SETTINGS="EPISODES=${EPISODES:-} STEPS=$STEPS BATCH=$BATCH SEED=$SEED EVAL_EPISODES=$EVAL_EPISODES"
 RUN_SETTINGS+=" EXECUTION_NOISE_MM=$EXECUTION_NOISE_MM EXECUTION_NOISE_DEG=$EXECUTION_NOISE_DEG DEVICE=$DEVICE"
@@ -99,8 +101,6 @@ COMMANDS=$WORK/commands.txt
 INVOCATION="TASKS=\"$TASKS\" EPISODES=${EPISODES:-} WILD=$WILD WILD_EPISODES=${WILD_EPISODES:-} STEPS=$STEPS BATCH=$BATCH SAVE_FREQ=$SAVE_FREQ"
 INVOCATION+=" EVAL_EPISODES=$EVAL_EPISODES SEED=$SEED EXECUTION_NOISE_MM=$EXECUTION_NOISE_MM EXECUTION_NOISE_DEG=$EXECUTION_NOISE_DEG"
 INVOCATION+=" bash examples/reproduce_sim.sh"
-echo "reproduce_sim.sh on $DEVICE: tasks $TASKS; ${EPISODES:-the paper counts of} demonstrations; $STEPS steps at batch $BATCH;" \
-     "$EVAL_EPISODES episodes per scenario; in the wild: $WILD; outputs in $WORK; page $RESULTS"
 
 stage() {  # check|start|done OUTPUT SETTINGS [--resumable]: lerobot_umift/stages.py
   $BIN/python -m lerobot_umift.stages "$@"

@@ -106,3 +106,15 @@ def test_toy_run_remakes_an_interrupted_recording_resumes_as_a_no_op_and_refuses
     other = _run(work, results, STEPS="3")
     assert other.returncode == 2 and "made with other settings" in other.stderr
     assert (work / "train" / "WhiteboardWipe-v0" / "acp" / "checkpoints").exists()
+
+
+def test_a_relative_work_folder_is_the_callers_and_the_default_page_the_repositorys(tmp_path):
+    work = tmp_path / "rel"
+    work.mkdir()
+    (work / "settings.txt").write_text(_settings(STEPS="3000") + "\n")
+    env = {key: value for key, value in os.environ.items() if key != "RESULTS"}
+    env.update(TOY, WORK="rel")
+    result = subprocess.run(["bash", str(SCRIPT)], env=env, cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 2
+    assert f"WORK={work} was made with other settings" in result.stderr
+    assert f"page {REPO}/docs/results.md" in result.stdout  # the default stays in the repository
