@@ -105,10 +105,13 @@ INVOCATION+=" bash examples/reproduce_sim.sh"
 stage() {  # check|start|done OUTPUT SETTINGS [--resumable]: lerobot_umift/stages.py
   $BIN/python -m lerobot_umift.stages "$@"
 }
+log_command() {  # COMMAND...: append it, quoted and with the repository's paths relative, to the commands file
+  printf '%q ' "$@" | sed "s|$PWD/||g" >> "$COMMANDS"; echo >> "$COMMANDS"
+}
 timed() {  # timed NAME COMMAND...: run, append "name seconds" to the timings file and the command to the commands file
   local name=$1; shift
   local t0; t0=$(date +%s)
-  printf '%q ' "$@" | sed "s|$PWD/||g" >> "$COMMANDS"; echo >> "$COMMANDS"
+  log_command "$@"
   "$@"
   echo -e "$name\t$(( $(date +%s) - t0 ))" >> "$TIMINGS"
 }
@@ -118,14 +121,12 @@ ensure() {  # OUTPUT SETTINGS: 0 when OUTPUT is finished with SETTINGS, 1 when i
   case $rc in 0) return 0 ;; 1) return 1 ;; *) exit 2 ;; esac
 }
 
-data_settings() {  # TASK EPISODES SCENE: what a recording is made with
-  echo "task=$1 episodes=$2 scene=$3 seed=$SEED execution_noise_mm=$EXECUTION_NOISE_MM execution_noise_deg=$EXECUTION_NOISE_DEG"
-}
-
 record_and_label() {  # TASK EPISODES NAME [SCENE]
   local task=$1 episodes=$2 name=$3 scene=${4:-}
   local raw=$WORK/data/$name/raw labelled=$WORK/data/$name/labelled
-  local settings; settings=$(data_settings "$task" "$episodes" "${scene:-lab}")
+  # What the recording is made with (the labelling adds nothing; the training reads it from the labelled marker).
+  local settings="task=$task episodes=$episodes scene=${scene:-lab} seed=$SEED"
+  settings+=" execution_noise_mm=$EXECUTION_NOISE_MM execution_noise_deg=$EXECUTION_NOISE_DEG"
   if ! ensure "$raw" "$settings"; then
     timed "record $name" $BIN/umift sim-record --task "$task" --episodes "$episodes" \
       --seed "$SEED" --repo-id "local/${name}_raw" --root "$raw" ${scene:+--scene "$scene"} \
@@ -139,13 +140,12 @@ record_and_label() {  # TASK EPISODES NAME [SCENE]
   fi
 }
 
-train_settings() {  # DATA_SETTINGS VARIANT: what a training is made with
-  echo "$1 | labelled | variant=$2 steps=$STEPS batch=$BATCH seed=$SEED device=$DEVICE warmup=$WARMUP ${POLICY_SIZE[*]}"
-}
-
-train() {  # DATA_NAME DATA_SETTINGS VARIANT TRAIN_DIR: train, resume an interrupted training, or skip a finished one
-  local name=$1 variant=$3 dir=$4
-  local settings; settings=$(train_settings "$2" "$variant")
+train() {  # DATA_NAME VARIANT TRAIN_DIR: train, resume an interrupted training, or skip a finished one
+  local name=$1 variant=$2 dir=$3
+  # What the training is made with: its labelled data's settings (that stage's marker), then its own.
+  local settings
+  settings="$(cat "$WORK/data/$name/labelled.done") | variant=$variant steps=$STEPS batch=$BATCH seed=$SEED"
+  settings+=" device=$DEVICE warmup=$WARMUP ${POLICY_SIZE[*]}"
   local rc=0; stage check "$dir" "$settings" --resumable || rc=$?
   case $rc in
     0) return 0 ;;
@@ -178,20 +178,19 @@ evaluate() {  # CHECKPOINT TASK SCENARIO OUT [SCENE]: one lerobot-eval run, skip
   local command=($BIN/lerobot-eval --policy.path="$checkpoint" --env.type=umift --env.task="$task" --env.scenario="$scenario"
       --env.scene="$scene" --env.observation_height=96 --env.observation_width=96 --eval.n_episodes="$EVAL_EPISODES"
       --eval.batch_size=1 --eval.use_async_envs=false --policy.device=$DEVICE --output_dir="$out" --seed=1000)
-  printf '%q ' "${command[@]}" | sed "s|$PWD/||g" >> "$COMMANDS"; echo >> "$COMMANDS"
+  log_command "${command[@]}"
   "${command[@]}" > "$out.log" 2>&1 || { echo "lerobot-eval failed, see $out.log" >&2; return 1; }
   stage done "$out" "$settings"
   echo -e "eval $out\t$(( $(date +%s) - t0 ))" >> "$TIMINGS"
 }
-export -f evaluate stage
+export -f evaluate stage log_command
 export BIN WORK EVAL_EPISODES DEVICE TIMINGS COMMANDS
 
 for task in $TASKS; do
-  episodes=${EPISODES:-${PAPER_DEMOS[$task]}}
-  record_and_label "$task" "$episodes" "$task"
+  record_and_label "$task" "${EPISODES:-${PAPER_DEMOS[$task]}}" "$task"
   jobs_file=$WORK/eval_jobs_$task.txt; : > "$jobs_file"
   for variant in acp dp_force dp; do
-    train "$task" "$(data_settings "$task" "$episodes" lab)" "$variant" "$WORK/train/$task/$variant"
+    train "$task" "$variant" "$WORK/train/$task/$variant"
     for scenario in ${SCENARIOS[$task]}; do
       out=$WORK/eval/$task/$variant/$scenario; mkdir -p "$(dirname "$out")"
       echo "$WORK/train/$task/$variant/checkpoints/last/pretrained_model $task $scenario $out" >> "$jobs_file"
@@ -202,14 +201,12 @@ done
 
 if [ "$WILD" = 1 ]; then
   # The lab-data ACP of the main table (recorded and trained here when TASKS left the task out).
-  episodes=${EPISODES:-${PAPER_DEMOS[$WILD_TASK]}}
-  record_and_label "$WILD_TASK" "$episodes" "$WILD_TASK"
-  train "$WILD_TASK" "$(data_settings "$WILD_TASK" "$episodes" lab)" acp "$WORK/train/$WILD_TASK/acp"
+  record_and_label "$WILD_TASK" "${EPISODES:-${PAPER_DEMOS[$WILD_TASK]}}" "$WILD_TASK"
+  train "$WILD_TASK" acp "$WORK/train/$WILD_TASK/acp"
   # Spread over the 15 training scenes (the held-out scene is never recorded): EPISODES as the lab data, else
   # the paper's 630 against its 200 lab demos.
-  episodes=${WILD_EPISODES:-${EPISODES:-630}}
-  record_and_label "$WILD_TASK" "$episodes" "${WILD_TASK}_wild" wild
-  train "${WILD_TASK}_wild" "$(data_settings "$WILD_TASK" "$episodes" wild)" acp "$WORK/train/${WILD_TASK}_wild/acp"
+  record_and_label "$WILD_TASK" "${WILD_EPISODES:-${EPISODES:-630}}" "${WILD_TASK}_wild" wild
+  train "${WILD_TASK}_wild" acp "$WORK/train/${WILD_TASK}_wild/acp"
   mkdir -p "$WORK/eval_wild"
   for data in lab in-the-wild; do
     name=$WILD_TASK; [ "$data" = lab ] || name=${WILD_TASK}_wild
